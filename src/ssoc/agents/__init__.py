@@ -1,0 +1,44 @@
+"""Agents: one module per algorithm (sac, ssoc, soc, her), built by :func:`make_agent`."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import gymnasium as gym
+
+from ssoc.errors import UserError
+
+if TYPE_CHECKING:
+    from ssoc.agents.base import Agent
+    from ssoc.config import RunConfig
+
+ALGOS = ("sac", "sac-discrete", "ssoc")
+
+
+def make_agent(cfg: RunConfig, observation_space: gym.Space, action_space: gym.Space) -> Agent:
+    """The agent named by ``cfg.algo`` for these spaces."""
+    discrete = isinstance(action_space, gym.spaces.Discrete)
+    if cfg.algo in ("sac", "sac-discrete"):
+        from ssoc.agents.sac import SACAgent
+
+        if cfg.algo == "sac" and discrete:
+            raise UserError(f"{cfg.env} has discrete actions: use --algo sac-discrete")
+        if cfg.algo == "sac-discrete" and not discrete:
+            raise UserError(f"{cfg.env} has continuous actions: use --algo sac")
+        return SACAgent(
+            observation_space,
+            action_space,
+            cfg.sac_config(),
+            buffer_size=cfg.buffer_size,
+            learning_starts=cfg.learning_starts,
+            train_every=cfg.train_every,
+            gradient_steps=cfg.gradient_steps,
+            buffer_tail=cfg.buffer_tail,
+            seed=cfg.seed,
+            device=cfg.device,
+        )
+    if cfg.algo == "ssoc":
+        from ssoc.agents.ssoc import SSOCAgent
+
+        return SSOCAgent(observation_space, action_space, cfg)
+    raise UserError(f"unknown algorithm {cfg.algo!r}; known: {', '.join(ALGOS)}")

@@ -1,0 +1,598 @@
+"""Sequential Soft Option Critic (SSOC): the paper's Algorithm 1 (training one option at a time) and
+Algorithm 2 (executing trained options), with nested termination functions.
+
+An option k is a SAC policy pi_k (its own critics and temperature, alpha starting at 1) together with the
+*nested* termination function beta_{1..k}(s, a): the probability that options 1..k together fail from
+(s, a). Options are trained one after the other; options 1..k-1 are frozen while option k learns.
+
+Execution (Algorithm 2, eq. (beta)): each option proposes its own action; starting from the newest option
+n, control descends to option i-1 while beta~_{1..i-1}(s, a_{i-1}) = 0 ("the earlier options handle
+this state"); the descent stops at the first option whose nested classifier says "terminate". Where even
+beta~_{1..n} says terminate, the newest option acts.
+
+Training option k (Algorithm 1):
+
+* the frozen options act through Algorithm 2 over 1..k-1; where beta~_{1..k-1}(s_t, a_t) = 1 the new option
+  acts instead (always for k = 1);
+* reward of the new option, eq. (plus_one_reward): +1 when it acted at t and the frozen options take over at
+  t+1 (beta~_{1..k-1}(s_{t+1}, a_{t+1}) = 0), else the environment reward. We end the new option's return at
+  such a hand-over (``handover_terminal``: its critic does not bootstrap past it), the natural reading of
+  "steer back into states that earlier options handle". ``inter_option_reward=False`` is the ablation;
+* beta_{1..k} is learned like a Q-function, eq. (td_update): beta(s_t, a_t) <- r_beta + gamma_beta
+  beta(s_{t+1}, a_{t+1}), r_beta = 1 when the episode ends in failure at s_{t+1} (terminated without
+  ``info["success"]``: collision, wrong goal, crash), 0 otherwise; a_{t+1} is the action actually executed
+  at s_{t+1}. We regress with cross-entropy against the soft TD target (same fixed point as the squared
+  error through the sigmoid, better conditioned) and use a polyak target copy, as for the critics;
+* the option is finished when alpha_k < alpha_min (or after ``option_max_steps`` steps, logged);
+* then trajectories are rolled out with options 1..k (Algorithm 2, sampled actions) into a buffer D of at
+  most ``bce_rollout_transitions`` transitions, each labelled y_t = gamma_beta^(T-1-t) on a trajectory that
+  fails after its action at step T-1 (so the failing action has y = 1, the TD solution for a fixed policy;
+  the paper writes gamma_beta^(T-t) with T the index of the last state), and 0 on trajectories that succeed
+  or are truncated (``bce_truncated_label="drop"`` leaves truncated ones out), and beta_{1..k} is refit by
+  binary cross-entropy, eq. (bce_loss), on batches with equal numbers of likely-termination (y >= 0.5) and
+  non-termination states. ``refit_first_beta=False`` (corridor) skips this for option 1, as in the paper.
+
+Note on the pseudocode: Algorithm 1 stores and updates "if beta~_t = 0", which would never store anything for
+the first option (beta~_t starts at 1 and nothing sets it to 0 when Omega is empty). The text says the new
+policy is trained in the states where the previous options terminate, i.e. where beta~_t = 1: we store and
+update exactly on the steps where the new option acted.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ssoc.agents.sac import SACLearner, batch_to_tensors, polyak_update
+from ssoc.config import RunConfig
+from ssoc.nets import DiscreteTerminationHead, ObservationEncoder, TerminationHead, obs_to_tensors
+from ssoc.replay import ReplayBuffer
+
+
+class TerminationNet(nn.Module):
+    """beta(s, a): own image encoder + the Q architecture + sigmoid (``forward`` returns logits)."""
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space, cfg: RunConfig) -> None:
+        super().__init__()
+        self.encoder = ObservationEncoder(observation_space, cfg.encoder_config())
+        self.discrete = isinstance(action_space, gym.spaces.Discrete)
+        d = self.encoder.out_dim
+        if self.discrete:
+            self.head: nn.Module = DiscreteTerminationHead(d, int(action_space.n), cfg.hidden)
+        else:
+            self.head = TerminationHead(d, int(np.prod(action_space.shape)), cfg.hidden, cfg.action_embed)
+
+    def forward(self, obs: dict, action: torch.Tensor) -> torch.Tensor:
+        s = self.encoder(obs)
+        if self.discrete:
+            return self.head(s).gather(1, action.long().view(-1, 1)).squeeze(1)
+        return self.head(s, action.float())
+
+
+@dataclass
+class Option:
+    """Option k: its SAC learner and the nested termination function beta_{1..k}."""
+
+    learner: SACLearner
+    beta: TerminationNet
+    beta_target: TerminationNet
+    beta_opt: torch.optim.Optimizer
+    frozen: bool = False
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    def freeze(self) -> None:
+        self.frozen = True
+        for m in (self.learner, self.beta, self.beta_target):
+            m.requires_grad_(False)
+            m.eval()
+
+
+@dataclass
+class Decision:
+    action: np.ndarray | int
+    option: int  # 0-based index of the acting option
+    new_acts: bool  # the option being trained acts (beta~_{1..k-1} = 1, or k = 1)
+
+
+def nested_selection(beta_terminate: list[bool]) -> int:
+    """Algorithm 2's choice given beta~_{1..i}(s, a_i) for i = 1..n (True = terminate), each evaluated at
+    option i's own proposed action. Returns the 0-based index of the option that acts."""
+    n = len(beta_terminate)
+    if n == 0:
+        raise ValueError("no options to choose from")
+    i = n - 1
+    if beta_terminate[i]:
+        return i  # even the newest nested classifier says terminate: the newest option acts
+    while i > 0 and not beta_terminate[i - 1]:
+        i -= 1
+    return i
+
+
+def bce_labels(length: int, failed: bool, gamma_beta: float) -> np.ndarray:
+    """Labels y_t for the ``length`` state-action pairs of one rollout: gamma_beta^(T-1-t) when the rollout
+    fails after its last action, zeros otherwise."""
+    if not failed:
+        return np.zeros(length, dtype=np.float32)
+    t = np.arange(length)
+    return (gamma_beta ** (length - 1 - t)).astype(np.float32)
+
+
+def balanced_indices(labels: np.ndarray, batch_size: int, rng: np.random.Generator, threshold: float = 0.5):
+    """Indices with (as near as possible) equal numbers of likely-termination (y >= threshold) and
+    non-termination states, sampled with replacement."""
+    pos = np.flatnonzero(labels >= threshold)
+    neg = np.flatnonzero(labels < threshold)
+    if len(pos) == 0 or len(neg) == 0:
+        pool = pos if len(pos) else neg
+        return rng.choice(pool, size=batch_size)
+    half = batch_size // 2
+    return np.concatenate([rng.choice(pos, size=half), rng.choice(neg, size=batch_size - half)])
+
+
+class SSOCAgent:
+    """SSOC behind the trainer's agent protocol. ``finished`` becomes True when the last option is done."""
+
+    name = "ssoc"
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space, cfg: RunConfig) -> None:
+        if cfg.max_options < 1:
+            raise ValueError("max_options must be >= 1")
+        self.cfg = cfg
+        self.observation_space, self.action_space = observation_space, action_space
+        self.discrete = isinstance(action_space, gym.spaces.Discrete)
+        self.device = torch.device(cfg.device)
+        self.rng = np.random.default_rng(cfg.seed + 7)
+        self.options: list[Option] = []
+        self.finished = False
+        self.option_steps = 0  # env steps while the current option trains
+        self.option_updates = 0
+        self.option_start_time = time.perf_counter()
+        self._option_elapsed = 0.0
+        self.stop_reason: str | None = None
+        self._rollout_env: gym.Env | None = None
+        self.history: list[dict] = []  # stats of each finished option
+        self._begin_option()
+        self._reset_episode_state(training=True)
+
+    # ------------------------------------------------------------------ options
+    @property
+    def k(self) -> int:
+        """Number of options, the one in training included."""
+        return len(self.options)
+
+    @property
+    def current(self) -> Option:
+        return self.options[-1]
+
+    def _make_option(self) -> Option:
+        learner = SACLearner(self.observation_space, self.action_space, self.cfg.sac_config(), self.device)
+        beta = TerminationNet(self.observation_space, self.action_space, self.cfg).to(self.device)
+        beta_target = copy.deepcopy(beta).requires_grad_(False)
+        return Option(learner, beta, beta_target, torch.optim.Adam(beta.parameters(), lr=self.cfg.lr))
+
+    def _begin_option(self) -> None:
+        self.options.append(self._make_option())
+        # Algorithm 1: "Initialize replay buffer R" for every new option.
+        self.buffer = ReplayBuffer(
+            self.observation_space,
+            self.action_space,
+            self.cfg.buffer_size,
+            tail=self.cfg.buffer_tail,
+            seed=self.cfg.seed + 1000 * self.k,
+        )
+        self.option_steps = self.option_updates = 0
+        self._option_elapsed = 0.0
+        self.option_start_time = time.perf_counter()
+        self.stop_reason = None
+
+    # ------------------------------------------------------------------ Algorithm 2
+    def _obs(self, obs: Any) -> dict:
+        return obs_to_tensors(obs, self.observation_space, self.device)
+
+    @torch.no_grad()
+    def _proposals(self, obs_t: dict, options: list[Option], deterministic: bool) -> list[torch.Tensor]:
+        return [opt.learner.act_tensor(obs_t, deterministic) for opt in options]
+
+    @torch.no_grad()
+    def _terminates(self, obs_t: dict, option: Option, action_env: torch.Tensor) -> bool:
+        a = action_env if self.discrete else option.learner.to_unit_action(action_env.float())
+        return bool(torch.sigmoid(option.beta(obs_t, a))[0] > self.cfg.beta_threshold)
+
+    @torch.no_grad()
+    def execute(self, obs: Any, n: int | None = None, deterministic: bool = True) -> tuple[Any, int, bool]:
+        """Algorithm 2 over options 1..n: (action, option index, beta~_{1..n}(s, a_n) says terminate)."""
+        opts = self.options[: (self.k if n is None else n)]
+        obs_t = self._obs(obs)
+        i = len(opts) - 1
+        a = opts[i].learner.act_tensor(obs_t, deterministic)
+        top_terminates = self._terminates(obs_t, opts[i], a)
+        if not top_terminates:
+            while i > 0:
+                a_prev = opts[i - 1].learner.act_tensor(obs_t, deterministic)
+                if self._terminates(obs_t, opts[i - 1], a_prev):
+                    break
+                a, i = a_prev, i - 1
+        return self._to_env(a), i, top_terminates
+
+    def _to_env(self, a: torch.Tensor) -> Any:
+        return int(a[0]) if self.discrete else a[0].cpu().numpy()
+
+    # ------------------------------------------------------------------ acting (protocol)
+    def _reset_episode_state(self, training: bool) -> None:
+        self._training_ep = training
+        self._cached: Decision | None = None
+        self._active: int | None = None
+        self._run_len = 0
+        self._last: dict[str, Any] = {}
+        if training:
+            self._ep_counts = np.zeros(self.cfg.max_options, dtype=np.int64)
+            self._segments: list[int] = []
+
+    def begin_episode(self, training: bool) -> None:
+        self._reset_episode_state(training)
+
+    def _decide_training(self, obs: Any) -> Decision:
+        """Who acts in training: Algorithm 1's choice between the frozen options and the new one."""
+        cfg = self.cfg
+        k = self.k
+        if self._active is not None and self._run_len < cfg.t_min:
+            # t_min: the acting option keeps control for at least t_min steps.
+            if self._active == k - 1:
+                return Decision(self._new_option_action(obs), k - 1, True)
+            a = self.options[self._active].learner.act(obs, deterministic=False)
+            return Decision(a, self._active, False)
+        if k == 1:
+            return Decision(self._new_option_action(obs), 0, True)
+        a, i, terminate = self.execute(obs, n=k - 1, deterministic=False)
+        if terminate:
+            return Decision(self._new_option_action(obs), k - 1, True)
+        return Decision(a, i, False)
+
+    def _new_option_action(self, obs: Any) -> Any:
+        if self.option_steps < self.cfg.learning_starts:
+            sp = self.action_space
+            if self.discrete:
+                return int(self.rng.integers(sp.n))
+            return self.rng.uniform(sp.low, sp.high).astype(np.float32)
+        return self.current.learner.act(obs, deterministic=False)
+
+    def act(self, obs: Any, explore: bool = True) -> Any:
+        if explore:
+            d = self._cached if self._cached is not None else self._decide_training(obs)
+            self._cached = None
+        else:
+            d = self._decide_eval(obs)
+        if d.option == self._active:
+            self._run_len += 1
+        else:
+            if explore and self._active is not None:
+                self._segments.append(self._run_len)
+            self._active, self._run_len = d.option, 1
+        self._last = {"option": d.option, "new_option_acts": d.new_acts}
+        self._last_decision = d
+        return d.action
+
+    def _decide_eval(self, obs: Any) -> Decision:
+        det = self.cfg.eval_deterministic
+        if self._active is not None and self._run_len < self.cfg.t_min:
+            a = self.options[self._active].learner.act(obs, deterministic=det)
+            return Decision(a, self._active, self._active == self.k - 1)
+        a, i, _ = self.execute(obs, deterministic=det)
+        return Decision(a, i, i == self.k - 1)
+
+    def act_info(self) -> dict[str, Any]:
+        return dict(self._last)
+
+    # ------------------------------------------------------------------ learning (protocol)
+    def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> dict[str, float]:  # noqa: ANN001
+        cfg = self.cfg
+        d = self._last_decision
+        self.option_steps += 1
+        self._ep_counts[d.option] += 1
+        failed = bool(terminated and not info.get("success", False))
+        r_beta = 1.0 if failed else 0.0
+
+        # The decision at s_{t+1} (needed for the hand-over and as a_{t+1} in beta's TD target).
+        nxt: Decision | None = None
+        if not terminated:
+            nxt = self._decide_training_after(next_obs, d)
+            if not truncated:
+                self._cached = nxt
+        handover = bool(d.new_acts and self.k > 1 and nxt is not None and not nxt.new_acts)
+        metrics: dict[str, float] = {}
+        if d.new_acts:
+            r_opt = 1.0 if (handover and cfg.inter_option_reward) else float(reward)
+            done_opt = float(terminated or (handover and cfg.handover_terminal))
+            next_a = np.zeros(self._act_dim, np.float32) if nxt is None else self._action_vec(nxt.action)
+            extras = {"r_option": r_opt, "done_option": done_opt, "r_beta": r_beta}
+            extras.update({f"next_action_{j}": float(v) for j, v in enumerate(next_a)})
+            self.buffer.add(obs, action, reward, next_obs, terminated, truncated, extras)
+            if self.option_steps >= cfg.learning_starts and len(self.buffer) > 0:
+                for _ in range(cfg.gradient_steps):
+                    metrics = self._update()
+                metrics["handover"] = float(handover)
+        if (terminated or truncated) and self._active is not None:
+            self._segments.append(self._run_len)
+        self._check_finished()
+        if (terminated or truncated) and self.stop_reason is not None:
+            self._finish_option()
+            last = self.history[-1]
+            metrics["option_finished"] = float(last["option"])
+            for key in ("heldout_beta_accuracy", "final_alpha", "train_seconds"):
+                if isinstance(last.get(key), float | int):
+                    metrics[key] = float(last[key])
+        return metrics
+
+    def _decide_training_after(self, next_obs: Any, d: Decision) -> Decision:
+        # the acting option's run continues into s_{t+1} for the t_min rule
+        saved = (self._active, self._run_len)
+        try:
+            return self._decide_training(next_obs)
+        finally:
+            self._active, self._run_len = saved
+
+    @property
+    def _act_dim(self) -> int:
+        return 1 if self.discrete else int(np.prod(self.action_space.shape))
+
+    def _action_vec(self, a: Any) -> np.ndarray:
+        return np.atleast_1d(np.asarray(a, dtype=np.float32)).reshape(-1)
+
+    def _update(self) -> dict[str, float]:
+        """One SAC step for the new option (its own reward and hand-over ends) and one TD step for beta."""
+        cfg, opt = self.cfg, self.current
+        b = batch_to_tensors(self.buffer.sample(cfg.batch_size), self.observation_space, self.device)
+        ex = b["extras"]
+        m = opt.learner.update(b, reward=ex["r_option"].float(), terminal=ex["done_option"].float())
+        m.pop("td_error", None)
+        # eq. (td_update): beta(s, a) <- r_beta + gamma_beta * beta'(s', a')
+        next_a = torch.stack([ex[f"next_action_{j}"] for j in range(self._act_dim)], dim=1).float()
+        a = b["action"]
+        if self.discrete:
+            next_a = next_a[:, 0].long()
+        else:
+            a = opt.learner.to_unit_action(a.float())
+            next_a = opt.learner.to_unit_action(next_a)
+        with torch.no_grad():
+            y = ex["r_beta"].float() + cfg.gamma_beta * (1.0 - b["terminated"]) * torch.sigmoid(
+                opt.beta_target(b["next_obs"], next_a)
+            )
+        logits = opt.beta(b["obs"], a)
+        beta_loss = F.binary_cross_entropy_with_logits(logits, y)
+        opt.beta_opt.zero_grad(set_to_none=True)
+        beta_loss.backward()
+        opt.beta_opt.step()
+        polyak_update(opt.beta, opt.beta_target, cfg.tau)
+        self.option_updates += 1
+        m["beta_td_loss"] = float(beta_loss.detach())
+        m["beta_mean"] = float(torch.sigmoid(logits.detach()).mean())
+        m["option"] = float(self.k)
+        return m
+
+    def _check_finished(self) -> None:
+        if self.stop_reason is not None:
+            return
+        if self.option_updates > 0 and self.current.learner.alpha < self.cfg.alpha_min:
+            self.stop_reason = "alpha_min"
+        elif self.option_steps >= self.cfg.option_max_steps:
+            self.stop_reason = "step_budget"
+
+    # ------------------------------------------------------------------ finishing an option
+    def _finish_option(self) -> None:
+        opt = self.current
+        opt.stats.update(
+            {
+                "option": self.k,
+                "stop_reason": self.stop_reason,
+                "env_steps": self.option_steps,
+                "updates": self.option_updates,
+                "final_alpha": opt.learner.alpha,
+                "train_seconds": round(
+                    time.perf_counter() - self.option_start_time + self._option_elapsed, 2
+                ),
+            }
+        )
+        opt.freeze()
+        if self.k > 1 or self.cfg.refit_first_beta:
+            opt.stats.update(self.refit_beta())
+        else:
+            opt.stats["bce_refit"] = "skipped (refit_first_beta=False)"
+            opt.stats.update({f"heldout_{k}": v for k, v in self.beta_accuracy().items()})
+        self.history.append(dict(opt.stats))
+        if self.k >= self.cfg.max_options:
+            self.finished = True
+        else:
+            self._begin_option()
+
+    def _env(self) -> gym.Env:
+        from ssoc.envs.factory import make_env
+
+        if self._rollout_env is None:
+            self._rollout_env = make_env(self.cfg.env, self.cfg.frame_stack, self.cfg.env_kwargs)
+        return self._rollout_env
+
+    def rollout(self, max_transitions: int) -> list[dict]:
+        """Episodes with options 1..k (Algorithm 2, sampled actions) until ``max_transitions`` are in."""
+        env = self._env()
+        episodes, total = [], 0
+        while total < max_transitions:
+            obs, _ = env.reset(seed=int(self.rng.integers(2**31 - 1)))
+            obs_l, act_l, opt_l = [], [], []
+            done, info, terminated, active, run = False, {}, False, None, 0
+            while not done:
+                if active is not None and run < self.cfg.t_min:
+                    a = self.options[active].learner.act(obs, deterministic=False)
+                    i = active
+                else:
+                    a, i, _ = self.execute(obs, deterministic=False)
+                run = run + 1 if i == active else 1
+                active = i
+                obs_l.append(obs)
+                act_l.append(a)
+                opt_l.append(i)
+                obs, _, terminated, truncated, info = env.step(a)
+                done = terminated or truncated
+            failed = bool(terminated and not info.get("success", False))
+            episodes.append({"obs": obs_l, "actions": act_l, "options": opt_l, "failed": failed,
+                             "truncated": not terminated})  # fmt: skip
+            total += len(obs_l)
+        return episodes
+
+    def _dataset(self, episodes: list[dict]) -> tuple[list, np.ndarray, np.ndarray]:
+        obs, acts, ys = [], [], []
+        for ep in episodes:
+            if ep["truncated"] and self.cfg.bce_success_label == "drop":
+                continue
+            obs += ep["obs"]
+            acts += ep["actions"]
+            ys.append(bce_labels(len(ep["obs"]), ep["failed"], self.cfg.gamma_beta))
+        cap = self.cfg.bce_rollout_transitions  # buffer D holds at most this many (the newest)
+        y = np.concatenate(ys) if ys else np.zeros(0, np.float32)
+        return obs[-cap:], np.asarray(acts[-cap:]), y[-cap:]
+
+    def _stack(self, obs: list, idx: np.ndarray) -> dict:
+        if isinstance(self.observation_space, gym.spaces.Dict):
+            batch = {k: np.stack([obs[i][k] for i in idx]) for k in self.observation_space.spaces}
+        else:
+            batch = np.stack([obs[i] for i in idx])
+        return obs_to_tensors(batch, self.observation_space, self.device)
+
+    def _beta_input_action(self, acts: np.ndarray, idx: np.ndarray, opt: Option) -> torch.Tensor:
+        a = torch.as_tensor(acts[idx], device=self.device)
+        return a.long() if self.discrete else opt.learner.to_unit_action(a.float().view(len(idx), -1))
+
+    @torch.no_grad()
+    def _accuracy(self, opt: Option, obs: list, acts: np.ndarray, y: np.ndarray) -> dict[str, float]:
+        if len(y) == 0:
+            return {"beta_accuracy": float("nan"), "beta_states": 0}
+        preds = []
+        for s in range(0, len(y), 256):
+            idx = np.arange(s, min(s + 256, len(y)))
+            preds.append(
+                torch.sigmoid(opt.beta(self._stack(obs, idx), self._beta_input_action(acts, idx, opt)))
+            )
+        p = torch.cat(preds).cpu().numpy()
+        th = self.cfg.beta_threshold
+        return {
+            "beta_accuracy": float(((p > th) == (y >= th)).mean()),
+            "beta_states": int(len(y)),
+            "beta_positive_fraction": float((y >= th).mean()),
+        }
+
+    def beta_accuracy(self) -> dict[str, float]:
+        """Accuracy of beta~_{1..k} on fresh rollouts with options 1..k (held-out data)."""
+        obs, acts, y = self._dataset(self.rollout(max(self.cfg.bce_rollout_transitions // 4, 50)))
+        return self._accuracy(self.current, obs, acts, y)
+
+    def refit_beta(self) -> dict[str, Any]:
+        """Refit beta_{1..k} by binary cross-entropy on labelled rollouts (eq. bce_loss), balanced batches."""
+        cfg, opt = self.cfg, self.current
+        obs, acts, y = self._dataset(self.rollout(cfg.bce_rollout_transitions))
+        held = self._dataset(self.rollout(max(cfg.bce_rollout_transitions // 4, 50)))
+        before = self._accuracy(opt, *held)
+        opt.beta.requires_grad_(True).train()
+        optim = torch.optim.Adam(opt.beta.parameters(), lr=cfg.lr)
+        losses = []
+        for _ in range(cfg.bce_steps if len(y) else 0):
+            idx = balanced_indices(y, cfg.bce_batch_size, self.rng, cfg.beta_threshold)
+            logits = opt.beta(self._stack(obs, idx), self._beta_input_action(acts, idx, opt))
+            loss = F.binary_cross_entropy_with_logits(logits, torch.as_tensor(y[idx], device=self.device))
+            optim.zero_grad(set_to_none=True)
+            loss.backward()
+            optim.step()
+            losses.append(float(loss.detach()))
+        opt.beta.requires_grad_(False).eval()
+        opt.beta_target.load_state_dict(opt.beta.state_dict())
+        after = self._accuracy(opt, *held)
+        return {
+            "bce_refit": "done",
+            "bce_states": int(len(y)),
+            "bce_positive_fraction": float((y >= cfg.beta_threshold).mean()) if len(y) else 0.0,
+            "bce_final_loss": float(np.mean(losses[-20:])) if losses else float("nan"),
+            "heldout_beta_accuracy_before": before["beta_accuracy"],
+            "heldout_beta_accuracy": after["beta_accuracy"],
+        }
+
+    # ------------------------------------------------------------------ logging
+    def episode_info(self) -> dict[str, float]:
+        info: dict[str, float] = {"option": float(self.k), "alpha": self.current.learner.alpha}
+        counts = getattr(self, "_ep_counts", np.zeros(self.cfg.max_options))
+        total = max(int(counts.sum()), 1)
+        for i in range(self.cfg.max_options):
+            info[f"frac_option_{i + 1}"] = float(counts[i] / total)
+        segs = getattr(self, "_segments", [])
+        info["mean_option_duration"] = float(np.mean(segs)) if segs else 0.0
+        return info
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict:
+        return {
+            "options": [
+                {
+                    "learner": o.learner.state_dict(),
+                    "optim": o.learner.optim_state_dict(),
+                    "beta": o.beta.state_dict(),
+                    "beta_target": o.beta_target.state_dict(),
+                    "beta_opt": o.beta_opt.state_dict(),
+                    "frozen": o.frozen,
+                    "stats": json.dumps(o.stats),
+                }
+                for o in self.options
+            ],
+            "finished": self.finished,
+            "option_steps": self.option_steps,
+            "option_updates": self.option_updates,
+            "option_elapsed": time.perf_counter() - self.option_start_time + self._option_elapsed,
+            "stop_reason": self.stop_reason or "",
+            "history": json.dumps(self.history),
+            "rng": json.dumps(self.rng.bit_generator.state),
+        }
+
+    def load_state_dict(self, sd: dict) -> None:
+        self.options = []
+        for o in sd["options"]:
+            opt = self._make_option()
+            opt.learner.load_state_dict(o["learner"])
+            opt.learner.load_optim_state_dict(o["optim"])
+            opt.beta.load_state_dict(o["beta"])
+            opt.beta_target.load_state_dict(o["beta_target"])
+            opt.beta_opt.load_state_dict(o["beta_opt"])
+            opt.stats = json.loads(o["stats"])
+            if o["frozen"]:
+                opt.freeze()
+            self.options.append(opt)
+        self.finished = bool(sd["finished"])
+        self.option_steps, self.option_updates = int(sd["option_steps"]), int(sd["option_updates"])
+        self._option_elapsed = float(sd["option_elapsed"])
+        self.option_start_time = time.perf_counter()
+        self.stop_reason = sd["stop_reason"] or None
+        self.history = json.loads(sd["history"])
+        self.rng.bit_generator.state = json.loads(sd["rng"])
+        # the buffer of the option in training is restored by the trainer through buffers()
+
+    def buffers(self) -> dict[str, ReplayBuffer]:
+        return {"replay": self.buffer}
+
+    def close(self) -> None:
+        if self._rollout_env is not None:
+            self._rollout_env.close()
+            self._rollout_env = None
+
+
+def write_option_figures(agent: SSOCAgent, cfg: RunConfig, run_dir: str | Path) -> dict[str, str]:
+    """Option summary (``options.json``) of a trained SSOC run; figures are added by ``ssoc.viz`` when the
+    environment can draw a map."""
+    run_dir = Path(run_dir)
+    out = {"options.json": str(run_dir / "options.json")}
+    (run_dir / "options.json").write_text(json.dumps(agent.history, indent=2) + "\n")
+    return out

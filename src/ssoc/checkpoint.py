@@ -1,0 +1,49 @@
+"""Atomic checkpoint files, loaded with ``torch.load(..., weights_only=True)``."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ssoc.errors import UserError
+
+
+class CheckpointError(UserError):
+    """A checkpoint that cannot be read (missing, truncated, not ours): the CLI exits with code 2."""
+
+
+def save_atomic(obj: Any, path: str | os.PathLike) -> None:
+    """Write ``obj`` with torch.save to a temporary file in the same folder, fsync it, then rename it over
+    ``path``: a reader sees either the old file or the new one, never a half-written file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(obj, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict:
+    """Load a checkpoint written by :func:`save_atomic` (weights only: no pickled code is executed)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"no checkpoint at {path}")
+    try:
+        obj = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as e:  # noqa: BLE001 - any unpickling error means an unreadable file
+        raise CheckpointError(
+            f"unreadable checkpoint {path}: {type(e).__name__}: {str(e).splitlines()[0]}"
+        ) from e
+    if not isinstance(obj, dict) or "format" not in obj:
+        raise CheckpointError(f"{path} is not an ssoc checkpoint")
+    return obj

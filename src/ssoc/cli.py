@@ -1,0 +1,204 @@
+"""The ``ssoc`` command line: train, eval, demo, presets, envs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ssoc.errors import UserError
+
+
+def _add_train(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train an agent into a run directory",
+        description="Train an agent. A preset holds the paper's settings for an env; flags override it.",
+    )
+    p.add_argument("--env", help="environment id (see `ssoc envs`); default: the preset's")
+    p.add_argument("--algo", help="sac | sac-discrete | ssoc; default: the preset's")
+    p.add_argument("--preset", help="preset name (see `ssoc presets`); default: the env's own preset")
+    p.add_argument("--seed", type=int, help="one seed for everything (default 0)")
+    p.add_argument("--steps", type=float, help="environment steps (e.g. 2e4)")
+    p.add_argument("--device", help="cpu | cuda | cuda:N (default cpu)")
+    p.add_argument("--out", type=Path, help="run directory to create (default runs/<preset>-<algo>-s<seed>)")
+    p.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=VALUE", help="override any config field"
+    )
+    p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue the run in RUN_DIR exactly")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _add_eval(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "eval", help="evaluate a trained run", description="Evaluate the policy of a run directory."
+    )
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--video", type=Path, help="write a video (.mp4 or .gif) of the first episode")
+    p.add_argument("--device", help="cpu | cuda")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ssoc", description="Sequential Soft Option Critic: train, evaluate and reproduce the paper."
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_train(sub)
+    _add_eval(sub)
+    p = sub.add_parser(
+        "demo",
+        help="the main job: train SSOC on the corridor with the demo preset, then evaluate",
+        description="Train SSOC on ssoc/Corridor-v0 (preset 'demo'), evaluate it, write a video "
+        "and the option map into the run directory.",
+    )
+    p.add_argument("--out", type=Path, default=Path("runs/demo"))
+    p.add_argument("--preset", default="demo")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
+    p.add_argument("--no-progress", action="store_true")
+    p = sub.add_parser("presets", help="list presets and their values", description="List the presets.")
+    p.add_argument("name", nargs="?", help="show one preset in full (all fields)")
+    p.add_argument("--fields", action="store_true", help="list every config field and its default")
+    sub.add_parser(
+        "envs", help="list the registered ssoc environment ids", description="List environment ids."
+    )
+    return parser
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from ssoc.config import parse_set_args
+    from ssoc.presets import DEFAULT_PRESET_FOR_ENV, build_config
+    from ssoc.trainer import Trainer, load_run_config
+
+    if args.resume is not None:
+        if args.env or args.algo or args.preset or args.set or args.seed is not None:
+            raise UserError("--resume takes the run's own config.json; only --steps and --device may change")
+        cfg = load_run_config(args.resume)
+        if args.steps is not None:
+            cfg.steps = int(args.steps)
+        if args.device:
+            cfg.device = args.device
+        trainer = Trainer(cfg, args.resume, resume=True, progress=not args.no_progress)
+        out = args.resume
+    else:
+        preset = args.preset or DEFAULT_PRESET_FOR_ENV.get(args.env or "ssoc/Corridor-v0")
+        overrides: dict = {}
+        for key in ("env", "algo", "seed", "device"):
+            if getattr(args, key) is not None:
+                overrides[key] = getattr(args, key)
+        if args.steps is not None:
+            overrides["steps"] = int(args.steps)
+        overrides.update(parse_set_args(args.set))
+        cfg = build_config(preset, overrides)
+        out = args.out or Path("runs") / f"{preset or 'custom'}-{cfg.algo}-s{cfg.seed}"
+        trainer = Trainer(cfg, out, progress=not args.no_progress)
+    try:
+        summary = trainer.train()
+    finally:
+        trainer.close()
+    print(json.dumps({"run_dir": str(out), **{k: v for k, v in summary.items() if k != "final_eval"}}))
+    if "final_eval" in summary:
+        ev = summary["final_eval"]
+        print(
+            f"final eval: return {ev['return_mean']:.3f} +- {ev['return_std']:.3f}, "
+            f"length {ev['length_mean']:.1f}"
+            + (f", success {ev['success_rate']:.2f}" if "success_rate" in ev else "")
+        )
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from ssoc.trainer import evaluate, load_agent, write_json_atomic
+
+    if args.episodes < 1:
+        raise UserError("--episodes must be >= 1")
+    cfg, agent, env = load_agent(args.run_dir, args.device)
+    env.close()
+    res = evaluate(agent, cfg, args.episodes, video=args.video)
+    write_json_atomic(Path(args.run_dir) / "eval.json", res)
+    msg = f"return {res['return_mean']:.3f} +- {res['return_std']:.3f}, length {res['length_mean']:.1f}"
+    if "success_rate" in res:
+        msg += f", success rate {res['success_rate']:.2f}"
+    print(f"{args.run_dir}: {args.episodes} episodes: {msg}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from ssoc.config import parse_set_args
+    from ssoc.presets import build_config
+    from ssoc.trainer import Trainer, evaluate, load_agent, write_json_atomic
+
+    cfg = build_config(args.preset, parse_set_args(args.set))
+    resume = (args.out / "checkpoint.pt").exists()
+    trainer = Trainer(cfg, args.out, resume=resume, progress=not args.no_progress)
+    try:
+        trainer.train()
+    finally:
+        trainer.close()
+    cfg, agent, env = load_agent(args.out)
+    env.close()
+    res = evaluate(agent, cfg, max(cfg.eval_episodes, 1), video=args.out / "eval.mp4")
+    write_json_atomic(args.out / "eval.json", res)
+    try:
+        from ssoc.agents.ssoc import write_option_figures
+    except ImportError:
+        write_option_figures = None
+    if write_option_figures is not None and cfg.algo == "ssoc":
+        write_option_figures(agent, cfg, args.out)
+    print(
+        f"demo run in {args.out}: eval return {res['return_mean']:.3f}, length {res['length_mean']:.1f}; "
+        f"video {args.out / 'eval.mp4'}"
+    )
+    return 0
+
+
+def cmd_presets(args: argparse.Namespace) -> int:
+    from ssoc.config import RunConfig, field_names
+    from ssoc.presets import PRESETS, build_config
+
+    if args.fields:
+        d = RunConfig().to_dict()
+        for k in field_names():
+            print(f"{k:28s} {d[k]!r}")
+        return 0
+    if args.name:
+        for k, v in build_config(args.name).to_dict().items():
+            print(f"{k:28s} {v!r}")
+        return 0
+    for name, values in PRESETS.items():
+        print(f"{name}: " + ", ".join(f"{k}={v}" for k, v in values.items()))
+    return 0
+
+
+def cmd_envs(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    import ssoc  # noqa: F401
+
+    for k in sorted(gym.registry):
+        if k.startswith("ssoc/"):
+            print(k)
+    return 0
+
+
+COMMANDS = {"train": cmd_train, "eval": cmd_eval, "demo": cmd_demo, "presets": cmd_presets, "envs": cmd_envs}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except UserError as e:
+        print(f"ssoc {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(
+            "interrupted: the last checkpoint stands; continue with `ssoc train --resume RUN_DIR`",
+            file=sys.stderr,
+        )
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,338 @@
+"""Encoders and heads, as in the paper's "Details on the Network Architecture".
+
+Observations reach the networks as dicts of tensors (see :func:`obs_to_tensors`):
+
+* stacked images ``(B, K, H, W, C)`` uint8 go through :class:`ImageSequenceEncoder` (the paper's encoder:
+  one shared 2D CNN applied to each of the K frames, a 64-d projection per frame, 1D convolutions over the
+  K axis, a 256-d state vector) or :class:`NatureCNN` (Atari: the K gray frames as channels);
+* vector inputs of an image observation (instruction one-hot, goal id) are embedded by a linear+ReLU layer
+  and concatenated to the state vector;
+* a plain vector observation (Pendulum, CartPole) goes through :class:`MLPEncoder`.
+
+Heads take the encoder's state vector: :class:`GaussianPolicy` (tanh-squashed), :class:`QHead` (the action
+passes through linear+ReLU layers before the concatenation), :class:`TerminationHead` (Q architecture +
+sigmoid), and their discrete counterparts :class:`CategoricalPolicy` / :class:`DiscreteQHead`.
+An optional ``cond`` input (the option one-hot of the Soft Option Critic) is embedded like the action.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+IMAGE_KEY = "image"
+
+
+@dataclass
+class EncoderConfig:
+    """Sizes of the observation encoder. Defaults are the corridor settings (36x64 frames, K=10)."""
+
+    kind: str = "auto"  # auto | image | nature | mlp
+    conv_channels: Sequence[int] = (32, 64, 64)
+    conv_kernels: Sequence[int] = (5, 3, 3)  # Duckietown: third kernel 2
+    conv_strides: Sequence[int] = (2, 2, 1)
+    frame_features: int = 64
+    temporal_layers: int = 6  # Duckietown: seven
+    temporal_channels: int = 64
+    temporal_kernel: int = 3
+    state_dim: int = 256
+    mlp_hidden: Sequence[int] = (256, 256)
+    extra_embed: int = 32
+    extras: dict[str, int] = field(default_factory=dict)  # filled from the observation space
+
+
+def _mlp(in_dim: int, hidden: Sequence[int], out_dim: int | None = None) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    d = in_dim
+    for h in hidden:
+        layers += [nn.Linear(d, h), nn.ReLU()]
+        d = h
+    if out_dim is not None:
+        layers.append(nn.Linear(d, out_dim))
+    return nn.Sequential(*layers)
+
+
+class ImageSequenceEncoder(nn.Module):
+    """Shared per-frame 2D CNN -> 64-d frame features -> 1D convs over the K frames -> state vector."""
+
+    def __init__(self, frame_shape: tuple[int, int, int, int], cfg: EncoderConfig) -> None:
+        super().__init__()
+        k, h, w, c = frame_shape
+        convs: list[nn.Module] = []
+        ch = c
+        for out, ks, st in zip(cfg.conv_channels, cfg.conv_kernels, cfg.conv_strides, strict=True):
+            convs += [nn.Conv2d(ch, out, ks, st), nn.ReLU()]
+            ch = out
+        self.cnn = nn.Sequential(*convs, nn.Flatten())
+        with torch.no_grad():
+            n_flat = self.cnn(torch.zeros(1, c, h, w)).shape[1]
+        self.frame_proj = nn.Sequential(nn.Linear(n_flat, cfg.frame_features), nn.ReLU())
+        temporal: list[nn.Module] = []
+        ch = cfg.frame_features
+        pad = cfg.temporal_kernel // 2
+        for _ in range(cfg.temporal_layers):
+            temporal += [nn.Conv1d(ch, cfg.temporal_channels, cfg.temporal_kernel, padding=pad), nn.ReLU()]
+            ch = cfg.temporal_channels
+        self.temporal = nn.Sequential(*temporal, nn.Flatten())
+        with torch.no_grad():
+            n_t = self.temporal(torch.zeros(1, cfg.frame_features, k)).shape[1]
+        self.out = nn.Sequential(nn.Linear(n_t, cfg.state_dim), nn.ReLU())
+        self.k, self.out_dim = k, cfg.state_dim
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        b, k, h, w, c = frames.shape
+        x = frames.reshape(b * k, h, w, c).permute(0, 3, 1, 2).float().div_(255.0)
+        x = self.frame_proj(self.cnn(x)).reshape(b, k, -1).transpose(1, 2)  # (B, 64, K)
+        return self.out(self.temporal(x))
+
+
+class NatureCNN(nn.Module):
+    """Nature-DQN CNN (Mnih et al. 2015) on K stacked 84x84 gray frames, 512-d output."""
+
+    def __init__(self, frame_shape: tuple[int, int, int, int], out_dim: int = 512) -> None:
+        super().__init__()
+        k, h, w, c = frame_shape
+        self.cnn = nn.Sequential(
+            nn.Conv2d(k * c, 32, 8, 4), nn.ReLU(),
+            nn.Conv2d(32, 64, 4, 2), nn.ReLU(),
+            nn.Conv2d(64, 64, 3, 1), nn.ReLU(),
+            nn.Flatten(),
+        )  # fmt: skip
+        with torch.no_grad():
+            n_flat = self.cnn(torch.zeros(1, k * c, h, w)).shape[1]
+        self.out = nn.Sequential(nn.Linear(n_flat, out_dim), nn.ReLU())
+        self.out_dim = out_dim
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        b, k, h, w, c = frames.shape
+        x = frames.permute(0, 1, 4, 2, 3).reshape(b, k * c, h, w).float().div_(255.0)
+        return self.out(self.cnn(x))
+
+
+class MLPEncoder(nn.Module):
+    def __init__(self, in_dim: int, hidden: Sequence[int]) -> None:
+        super().__init__()
+        self.net = _mlp(in_dim, hidden)
+        self.out_dim = hidden[-1] if hidden else in_dim
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x.float().flatten(1))
+
+
+class ObservationEncoder(nn.Module):
+    """Encodes a dict of observation tensors into one state vector (image/vector + embedded extras)."""
+
+    def __init__(self, observation_space: gym.Space, cfg: EncoderConfig) -> None:
+        super().__init__()
+        spaces = (
+            dict(observation_space.spaces)
+            if isinstance(observation_space, gym.spaces.Dict)
+            else {IMAGE_KEY if _is_frames(observation_space) else "obs": observation_space}
+        )
+        main_key = IMAGE_KEY if IMAGE_KEY in spaces else ("obs" if "obs" in spaces else None)
+        if main_key is None:
+            raise ValueError(f"observation space needs an '{IMAGE_KEY}' or 'obs' entry, got {list(spaces)}")
+        main = spaces[main_key]
+        kind = cfg.kind
+        if kind == "auto":
+            kind = "image" if _is_frames(main) else "mlp"
+        if kind == "image":
+            self.main: nn.Module = ImageSequenceEncoder(_frames_shape(main), cfg)
+        elif kind == "nature":
+            self.main = NatureCNN(_frames_shape(main))
+        elif kind == "mlp":
+            self.main = MLPEncoder(int(np.prod(main.shape)), cfg.mlp_hidden)
+        else:
+            raise ValueError(f"unknown encoder kind {cfg.kind!r} (auto, image, nature, mlp)")
+        self.main_key = main_key
+        self.extra_keys = sorted(k for k in spaces if k != main_key)
+        self.extras = nn.ModuleDict(
+            {
+                k: nn.Sequential(nn.Linear(int(np.prod(spaces[k].shape)), cfg.extra_embed), nn.ReLU())
+                for k in self.extra_keys
+            }
+        )
+        self.out_dim = self.main.out_dim + cfg.extra_embed * len(self.extra_keys)
+
+    def forward(self, obs: Mapping[str, torch.Tensor]) -> torch.Tensor:
+        s = self.main(obs[self.main_key])
+        if not self.extra_keys:
+            return s
+        return torch.cat([s] + [self.extras[k](obs[k].float().flatten(1)) for k in self.extra_keys], dim=1)
+
+
+def _is_frames(space: gym.Space) -> bool:
+    return isinstance(space, gym.spaces.Box) and space.dtype == np.uint8 and len(space.shape) == 4
+
+
+def _frames_shape(space: gym.Space) -> tuple[int, int, int, int]:
+    if not _is_frames(space):
+        raise ValueError(f"image encoders need stacked uint8 frames (K, H, W, C), got {space}")
+    return tuple(int(d) for d in space.shape)  # type: ignore[return-value]
+
+
+def obs_to_tensors(obs: object, observation_space: gym.Space, device: torch.device | str) -> dict:
+    """Numpy observation (single or batched) -> dict of tensors with a batch axis, as encoders expect."""
+    if isinstance(observation_space, gym.spaces.Dict):
+        items = {k: (obs[k], observation_space[k]) for k in observation_space.spaces}  # type: ignore[index]
+    else:
+        items = {(IMAGE_KEY if _is_frames(observation_space) else "obs"): (obs, observation_space)}
+    out = {}
+    for k, (v, sp) in items.items():
+        t = torch.as_tensor(np.asarray(v), device=device)
+        if t.ndim == len(sp.shape):
+            t = t.unsqueeze(0)
+        out[k] = t
+    return out
+
+
+# --------------------------------------------------------------------------------------------------- heads
+
+
+class Embedding(nn.Module):
+    """Linear+ReLU layers for the action (and the SOC option one-hot) before concatenation."""
+
+    def __init__(self, in_dim: int, out_dim: int = 64) -> None:
+        super().__init__()
+        self.net = nn.Sequential(nn.Linear(in_dim, out_dim), nn.ReLU())
+        self.out_dim = out_dim
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class GaussianPolicy(nn.Module):
+    """Outputs (mu, log sigma); a = tanh(x), x ~ N(mu, sigma^2), with the exact log-prob correction."""
+
+    def __init__(self, in_dim: int, act_dim: int, hidden: Sequence[int] = (256,), cond_dim: int = 0) -> None:
+        super().__init__()
+        self.cond = Embedding(cond_dim) if cond_dim else None
+        d = in_dim + (self.cond.out_dim if self.cond else 0)
+        self.trunk = _mlp(d, hidden)
+        self.mu = nn.Linear(hidden[-1] if hidden else d, act_dim)
+        self.log_std = nn.Linear(hidden[-1] if hidden else d, act_dim)
+
+    def forward(self, s: torch.Tensor, cond: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.cond is not None:
+            s = torch.cat([s, self.cond(cond)], dim=1)
+        h = self.trunk(s)
+        return self.mu(h), self.log_std(h).clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def sample(
+        self, s: torch.Tensor, cond: torch.Tensor | None = None, deterministic: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Reparameterised tanh-Gaussian sample and its log-probability (summed over action dims)."""
+        mu, log_std = self(s, cond)
+        if deterministic:
+            x = mu
+        else:
+            x = mu + log_std.exp() * torch.randn_like(mu)
+        return torch.tanh(x), tanh_gaussian_log_prob(x, mu, log_std)
+
+    def distribution(
+        self, s: torch.Tensor, cond: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mu, sigma) of the pre-tanh Gaussian, for plots of each option's action distribution."""
+        mu, log_std = self(s, cond)
+        return mu, log_std.exp()
+
+
+def tanh_gaussian_log_prob(x: torch.Tensor, mu: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """log pi(tanh(x)) for x ~ N(mu, sigma^2): Gaussian log-density minus log|d tanh/dx| = log(1 - tanh(x)^2).
+
+    log(1 - tanh(x)^2) is computed as 2 (log 2 - x - softplus(-2x)), which is exact and stable for large |x|.
+    """
+    z = (x - mu) / log_std.exp()
+    log_n = -0.5 * z.pow(2) - log_std - 0.5 * math.log(2 * math.pi)
+    log_det = 2.0 * (math.log(2.0) - x - F.softplus(-2.0 * x))
+    return (log_n - log_det).sum(-1)
+
+
+class QHead(nn.Module):
+    """Q(s, a): the action goes through linear+ReLU before concatenation with the state vector."""
+
+    def __init__(
+        self,
+        in_dim: int,
+        act_dim: int,
+        hidden: Sequence[int] = (256,),
+        action_embed: int = 64,
+        cond_dim: int = 0,
+    ) -> None:
+        super().__init__()
+        self.act = Embedding(act_dim, action_embed)
+        self.cond = Embedding(cond_dim, action_embed) if cond_dim else None
+        d = in_dim + action_embed * (2 if cond_dim else 1)
+        self.net = _mlp(d, hidden, 1)
+
+    def forward(self, s: torch.Tensor, a: torch.Tensor, cond: torch.Tensor | None = None) -> torch.Tensor:
+        parts = [s, self.act(a)]
+        if self.cond is not None:
+            parts.append(self.cond(cond))
+        return self.net(torch.cat(parts, dim=1)).squeeze(-1)
+
+
+class TwinQ(nn.Module):
+    """Two independent Q heads on a shared state vector; the SAC target uses their minimum."""
+
+    def __init__(self, make_head) -> None:  # noqa: ANN001 - a factory returning a head
+        super().__init__()
+        self.q1, self.q2 = make_head(), make_head()
+
+    def forward(self, *args: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.q1(*args), self.q2(*args)
+
+
+class TerminationHead(QHead):
+    """beta(s, a) in [0, 1]: the Q architecture followed by a sigmoid. ``forward`` returns logits."""
+
+    def prob(self, s: torch.Tensor, a: torch.Tensor) -> torch.Tensor:
+        return torch.sigmoid(self(s, a))
+
+
+class CategoricalPolicy(nn.Module):
+    """Discrete policy: logits over |A| actions (discrete SAC, Christodoulou 2019)."""
+
+    def __init__(
+        self, in_dim: int, n_actions: int, hidden: Sequence[int] = (256,), cond_dim: int = 0
+    ) -> None:
+        super().__init__()
+        self.cond = Embedding(cond_dim) if cond_dim else None
+        d = in_dim + (self.cond.out_dim if self.cond else 0)
+        self.net = _mlp(d, hidden, n_actions)
+
+    def forward(self, s: torch.Tensor, cond: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Returns (probs, log_probs), each (B, |A|)."""
+        if self.cond is not None:
+            s = torch.cat([s, self.cond(cond)], dim=1)
+        logp = F.log_softmax(self.net(s), dim=-1)
+        return logp.exp(), logp
+
+
+class DiscreteQHead(nn.Module):
+    """Q(s, .) for every discrete action at once."""
+
+    def __init__(
+        self, in_dim: int, n_actions: int, hidden: Sequence[int] = (256,), cond_dim: int = 0
+    ) -> None:
+        super().__init__()
+        self.cond = Embedding(cond_dim) if cond_dim else None
+        d = in_dim + (self.cond.out_dim if self.cond else 0)
+        self.net = _mlp(d, hidden, n_actions)
+
+    def forward(self, s: torch.Tensor, cond: torch.Tensor | None = None) -> torch.Tensor:
+        if self.cond is not None:
+            s = torch.cat([s, self.cond(cond)], dim=1)
+        return self.net(s)
+
+
+class DiscreteTerminationHead(DiscreteQHead):
+    """beta(s, a) for every discrete action (logits); sigmoid gives the probabilities."""

@@ -1,0 +1,137 @@
+"""Named presets: the paper's Tables I-VI per environment, plus small checks on standard Gymnasium tasks.
+
+Each preset is a set of overrides of :class:`ssoc.config.RunConfig`'s defaults (which are Table I, the
+plain corridor). ``ssoc presets`` prints them; ``--set FIELD=VALUE`` on the command line overrides them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ssoc.config import ConfigError, RunConfig, apply_overrides
+
+# Table I - 3D navigation environment (the RunConfig defaults); alpha_min 0.1, gamma_beta 0.95, K 10.
+_CORRIDOR: dict[str, Any] = {
+    "env": "ssoc/Corridor-v0",
+    "algo": "ssoc",
+    "lr": 3e-4,
+    "gamma": 0.99,
+    "buffer_size": 10_000,
+    "tau": 0.005,
+    "frame_stack": 10,
+    "batch_size": 16,
+    "alpha_min": 0.1,
+    "gamma_beta": 0.95,
+    "max_options": 3,
+    "refit_first_beta": False,  # "only the first policy's termination function is not updated using BCE"
+}
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "corridor": {**_CORRIDOR, "steps": 300_000},
+    "corridor-4": {**_CORRIDOR, "max_options": 4, "steps": 400_000},
+    "corridor-4-no-plus-one": {**_CORRIDOR, "max_options": 4, "steps": 400_000, "inter_option_reward": False},
+    # Table II - colour corridor
+    "corridor-color": {
+        **_CORRIDOR,
+        "env": "ssoc/CorridorColor-v0",
+        "alpha_min": 0.01,
+        "gamma_beta": 0.9,
+        "steps": 400_000,
+    },
+    # Instruction task: Table I except K = 20, gamma_beta = 0.95, t_min = 16, 2 options.
+    "corridor-instruction": {
+        **_CORRIDOR,
+        "env": "ssoc/CorridorInstruction-v0",
+        "frame_stack": 20,
+        "gamma_beta": 0.95,
+        "t_min": 16,
+        "max_options": 2,
+        "goal_terminations": True,
+        "steps": 300_000,
+    },
+    # Table V - arrow-goal corridor; no +1 inter-option reward for this task.
+    "corridor-arrows": {
+        **_CORRIDOR,
+        "env": "ssoc/CorridorArrows-v0",
+        "buffer_size": 1000,
+        "frame_stack": 4,
+        "alpha_min": 0.01,
+        "gamma_beta": 0.95,
+        "t_min": 16,
+        "inter_option_reward": False,
+        "goal_terminations": True,
+        "steps": 300_000,
+    },
+    # A few-minute SSOC run on the plain corridor for `make demo`: same networks, small budgets.
+    "demo": {
+        **_CORRIDOR,
+        "frame_stack": 4,
+        "steps": 6000,
+        "max_options": 3,
+        "learning_starts": 300,
+        "option_max_steps": 2000,
+        "alpha_min": 0.3,
+        "lr": 1e-3,
+        "bce_rollout_transitions": 400,
+        "bce_steps": 100,
+        "eval_every": 0,
+        "eval_episodes": 3,
+        "checkpoint_every": 2000,
+        "log_every": 250,
+    },
+    # Standard tasks to check the SAC implementation.
+    "pendulum": {
+        "env": "Pendulum-v1",
+        "algo": "sac",
+        "frame_stack": 0,
+        "batch_size": 256,
+        "buffer_size": 100_000,
+        "learning_starts": 1000,
+        "lr": 1e-3,
+        "hidden": (256,),
+        "mlp_hidden": (256,),
+        "steps": 20_000,
+        "eval_every": 5000,
+        "eval_episodes": 10,
+        "checkpoint_every": 10_000,
+    },
+    "cartpole": {
+        "env": "CartPole-v1",
+        "algo": "sac-discrete",
+        "frame_stack": 0,
+        "batch_size": 64,
+        "buffer_size": 100_000,
+        "learning_starts": 1000,
+        "lr": 3e-4,
+        "target_entropy_scale": 0.3,
+        "hidden": (256,),
+        "mlp_hidden": (256,),
+        "steps": 50_000,
+        "eval_every": 2500,
+        "eval_episodes": 10,
+        "checkpoint_every": 10_000,
+    },
+}
+
+DEFAULT_PRESET_FOR_ENV = {
+    "ssoc/Corridor-v0": "corridor",
+    "ssoc/CorridorColor-v0": "corridor-color",
+    "ssoc/CorridorInstruction-v0": "corridor-instruction",
+    "ssoc/CorridorArrows-v0": "corridor-arrows",
+    "Pendulum-v1": "pendulum",
+    "CartPole-v1": "cartpole",
+}
+
+
+def get_preset(name: str) -> dict[str, Any]:
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r}; known: {', '.join(sorted(PRESETS))}")
+    return dict(PRESETS[name])
+
+
+def build_config(preset: str | None, overrides: dict[str, Any] | None = None) -> RunConfig:
+    """RunConfig from a preset name (or the defaults) with field overrides applied on top."""
+    cfg = RunConfig()
+    if preset is not None:
+        cfg = apply_overrides(cfg, get_preset(preset))
+    return apply_overrides(cfg, overrides or {})

@@ -1,0 +1,394 @@
+"""The environment loop shared by every agent: seeding, progress bar, TensorBoard and CSV metrics,
+periodic evaluation, atomic checkpoints and exact resume.
+
+Run directory::
+
+    config.json      the full RunConfig, seed, versions, git commit, command line
+    episodes.csv     one row per training episode (step, episode, return, length, success, agent scalars)
+    scalars.csv      long format (step, tag, value): losses, alpha, entropy, evaluation results
+    tb/              TensorBoard events of the same scalars
+    checkpoint.pt    agent + replay + RNG states + counters, replaced atomically
+    eval.json        written by ``ssoc eval``
+
+Exact resume: checkpoints are taken only at episode boundaries, and every training episode is reset with a
+seed drawn from the trainer's own generator, so a run resumed from its last checkpoint replays the same
+episodes and reaches bit-identical parameters (on the same device) as one that was never interrupted.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import random
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from ssoc.agents import make_agent
+from ssoc.agents.base import Agent
+from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic
+from ssoc.config import RunConfig
+from ssoc.envs.factory import make_env
+from ssoc.errors import UserError
+from ssoc.runinfo import run_info
+
+CHECKPOINT_FORMAT = 1
+EPISODE_FIELDS = ["step", "episode", "return", "length", "success", "wall_time"]
+
+
+def seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+def setup_torch(cfg: RunConfig) -> None:
+    if cfg.device.startswith("cuda") and not torch.cuda.is_available():
+        raise UserError("--device cuda was asked for but torch sees no CUDA device")
+    if cfg.device not in ("cpu",) and not cfg.device.startswith("cuda"):
+        raise UserError(f"unknown device {cfg.device!r} (cpu, cuda, cuda:N)")
+    if cfg.threads > 0:
+        torch.set_num_threads(cfg.threads)
+
+
+class RunLogger:
+    """TensorBoard + CSV scalars of one run directory (a resume appends, dropping rows past its step)."""
+
+    def __init__(
+        self, run_dir: Path, resume_step: int | None = None, extra_episode_fields: list[str] = ()
+    ) -> None:
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.run_dir = run_dir
+        self.ep_path, self.sc_path = run_dir / "episodes.csv", run_dir / "scalars.csv"
+        if resume_step is not None:
+            _truncate_csv(self.ep_path, resume_step)
+            _truncate_csv(self.sc_path, resume_step)
+        self.tb = SummaryWriter(str(run_dir / "tb"), purge_step=resume_step)
+        self.ep_fields = EPISODE_FIELDS + [f for f in extra_episode_fields if f not in EPISODE_FIELDS]
+        self._ep_file = self._open(self.ep_path, self.ep_fields)
+        self._sc_file = self._open(self.sc_path, ["step", "tag", "value"])
+        self._ep_writer = csv.DictWriter(self._ep_file, self.ep_fields, extrasaction="ignore")
+        self._sc_writer = csv.writer(self._sc_file)
+
+    @staticmethod
+    def _open(path: Path, header: list[str]):  # noqa: ANN205
+        new = not path.exists() or path.stat().st_size == 0
+        f = path.open("a", newline="")
+        if new:
+            csv.writer(f).writerow(header)
+        return f
+
+    def scalars(self, step: int, values: dict[str, float], prefix: str = "") -> None:
+        for k, v in values.items():
+            if v is None or (isinstance(v, float) and math.isnan(v)):
+                continue
+            tag = f"{prefix}{k}"
+            self.tb.add_scalar(tag, float(v), step)
+            self._sc_writer.writerow([step, tag, f"{float(v):.6g}"])
+
+    def episode(self, row: dict[str, Any]) -> None:
+        self._ep_writer.writerow(row)
+        for k in ("return", "length"):
+            self.tb.add_scalar(f"episode/{k}", float(row[k]), int(row["step"]))
+
+    def flush(self) -> None:
+        self._ep_file.flush()
+        self._sc_file.flush()
+        self.tb.flush()
+
+    def close(self) -> None:
+        self.flush()
+        self._ep_file.close()
+        self._sc_file.close()
+        self.tb.close()
+
+
+def _truncate_csv(path: Path, step: int) -> None:
+    if not path.exists():
+        return
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows:
+        return
+    kept = [rows[0]] + [r for r in rows[1:] if r and int(float(r[0])) <= step]
+    tmp = path.with_suffix(".tmp")
+    with tmp.open("w", newline="") as f:
+        csv.writer(f).writerows(kept)
+    tmp.replace(path)
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(obj, indent=2, default=str) + "\n")
+    tmp.replace(path)
+
+
+def load_run_config(run_dir: Path) -> RunConfig:
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise UserError(f"{run_dir} is not a run directory (no config.json)")
+    try:
+        data = json.loads(path.read_text())
+        return RunConfig.from_dict(data["config"])
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise UserError(f"unreadable {path}: {e}") from e
+
+
+def evaluate(
+    agent: Agent,
+    cfg: RunConfig,
+    episodes: int,
+    *,
+    env: gym.Env | None = None,
+    video: str | Path | None = None,
+    seed_offset: int = 1_000_003,
+    max_video_episodes: int = 1,
+) -> dict[str, Any]:
+    """Run ``episodes`` evaluation episodes (``explore=False``); the same seeds every time it is called.
+
+    Torch's global RNG is forked, so evaluating in the middle of training does not change the training run.
+    """
+    own_env = env is None
+    if own_env:
+        env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs, render_mode="rgb_array" if video else None)
+    frames: list[np.ndarray] = []
+    results = []
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed + seed_offset)
+        for ep in range(episodes):
+            obs, info = env.reset(seed=cfg.seed + seed_offset + ep)
+            agent.begin_episode(training=False)
+            ret, length, done, success = 0.0, 0, False, None
+            options: list[int] = []
+            while not done:
+                action = agent.act(obs, explore=False)
+                act_info = agent.act_info()
+                if "option" in act_info:
+                    options.append(int(act_info["option"]))
+                if video and ep < max_video_episodes:
+                    from ssoc.viz import annotate_frame
+
+                    frames.append(annotate_frame(env.render(), act_info))
+                obs, r, terminated, truncated, info = env.step(action)
+                ret += float(r)
+                length += 1
+                done = terminated or truncated
+            if "success" in info:
+                success = bool(info["success"])
+            row = {"return": ret, "length": length, "success": success}
+            if options:
+                row["option_fraction"] = np.bincount(options).tolist()
+            results.append(row)
+    if own_env:
+        env.close()
+    rets = np.array([r["return"] for r in results])
+    lens = np.array([r["length"] for r in results])
+    out: dict[str, Any] = {
+        "episodes": episodes,
+        "return_mean": float(rets.mean()),
+        "return_std": float(rets.std()),
+        "length_mean": float(lens.mean()),
+        "length_std": float(lens.std()),
+        "per_episode": results,
+    }
+    succ = [r["success"] for r in results if r["success"] is not None]
+    if succ:
+        out["success_rate"] = float(np.mean(succ))
+    if video and frames:
+        import imageio.v2 as imageio
+
+        Path(video).parent.mkdir(parents=True, exist_ok=True)
+        imageio.mimsave(str(video), frames, fps=cfg.video_fps, macro_block_size=1)
+        out["video"] = str(video)
+    return out
+
+
+class Trainer:
+    """Trains ``cfg.algo`` on ``cfg.env`` into ``run_dir`` (or resumes the run found there)."""
+
+    def __init__(
+        self, cfg: RunConfig, run_dir: str | Path, *, resume: bool = False, progress: bool = True
+    ) -> None:
+        self.cfg, self.run_dir, self.progress = cfg, Path(run_dir), progress
+        setup_torch(cfg)
+        seed_everything(cfg.seed)
+        self.env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
+        self.agent = make_agent(cfg, self.env.observation_space, self.env.action_space)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.step = self.episode = 0
+        self.last_checkpoint = 0
+        self.last_eval = 0
+        self.wall_time = 0.0
+        self.ckpt_path = self.run_dir / "checkpoint.pt"
+        self._eval_env: gym.Env | None = None
+        resume_step = None
+        if resume:
+            self._load(load_checkpoint(self.ckpt_path, cfg.device))
+            resume_step = self.step
+        else:
+            if self.ckpt_path.exists():
+                raise UserError(f"{self.run_dir} already holds a run: use --resume, or another --out")
+            self.run_dir.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(
+                self.run_dir / "config.json", {"config": cfg.to_dict(), "seed": cfg.seed, **run_info()}
+            )
+        extra = list(self.agent.episode_info().keys())
+        self.logger = RunLogger(self.run_dir, resume_step, extra)
+
+    # ------------------------------------------------------------------ checkpoints
+    def _state(self) -> dict:
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "algo": self.cfg.algo,
+            "step": self.step,
+            "episode": self.episode,
+            "last_eval": self.last_eval,
+            "wall_time": self.wall_time,
+            "agent": self.agent.state_dict(),
+            "buffers": {k: b.state_dict() for k, b in self.agent.buffers().items()},
+            "rng": json.dumps(self.rng.bit_generator.state),
+            "torch_rng": torch.get_rng_state(),
+        }
+
+    def save(self) -> None:
+        save_atomic(self._state(), self.ckpt_path)
+        self.last_checkpoint = self.step
+
+    def _load(self, ck: dict) -> None:
+        if ck.get("algo") != self.cfg.algo:
+            raise CheckpointError(f"checkpoint is for algo {ck.get('algo')!r}, config says {self.cfg.algo!r}")
+        try:
+            self.agent.load_state_dict(ck["agent"])
+            for k, b in self.agent.buffers().items():
+                b.load_state_dict(ck["buffers"][k])
+            self.rng.bit_generator.state = json.loads(ck["rng"])
+            torch.set_rng_state(ck["torch_rng"])
+        except (KeyError, RuntimeError, ValueError) as e:
+            raise CheckpointError(
+                f"checkpoint {self.ckpt_path} does not match this configuration: {e}"
+            ) from e
+        self.step, self.episode = int(ck["step"]), int(ck["episode"])
+        self.last_eval, self.wall_time = int(ck["last_eval"]), float(ck["wall_time"])
+        self.last_checkpoint = self.step
+
+    # ------------------------------------------------------------------ loop
+    def train(self, stop_after: int | None = None) -> dict[str, Any]:
+        """Train until ``cfg.steps`` environment steps (or the agent reports ``finished``).
+
+        ``stop_after`` ends the loop after that many steps of this call without a final checkpoint, as an
+        interruption would (used by the resume tests)."""
+        cfg = self.cfg
+        bar = None
+        if self.progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=cfg.steps, initial=self.step, unit="step", dynamic_ncols=True, smoothing=0.05)
+        window: dict[str, list[float]] = defaultdict(list)
+        start, steps_this_call = time.perf_counter(), 0
+        wall0 = self.wall_time
+        last_ep: dict[str, Any] = {}
+        try:
+            while self.step < cfg.steps and not self.agent.finished:
+                obs, _ = self.env.reset(seed=int(self.rng.integers(2**31 - 1)))
+                self.agent.begin_episode(training=True)
+                ep_ret, ep_len, done, info = 0.0, 0, False, {}
+                while not done:
+                    action = self.agent.act(obs, explore=True)
+                    next_obs, r, terminated, truncated, info = self.env.step(action)
+                    metrics = self.agent.observe(obs, action, float(r), next_obs, terminated, truncated, info)
+                    for k, v in metrics.items():
+                        window[k].append(v)
+                    obs = next_obs
+                    ep_ret += float(r)
+                    ep_len += 1
+                    done = terminated or truncated
+                    self.step += 1
+                    steps_this_call += 1
+                    if bar is not None:
+                        bar.update(1)
+                    if cfg.log_every and self.step % cfg.log_every == 0 and window:
+                        self.logger.scalars(
+                            self.step, {k: float(np.mean(v)) for k, v in window.items()}, "train/"
+                        )
+                        window.clear()
+                    if stop_after is not None and steps_this_call >= stop_after:
+                        return {"interrupted_at": self.step}
+                    if self.step >= cfg.steps:
+                        break
+                self.episode += 1
+                self.wall_time = wall0 + time.perf_counter() - start
+                last_ep = {
+                    "step": self.step,
+                    "episode": self.episode,
+                    "return": ep_ret,
+                    "length": ep_len,
+                    "success": info.get("success", ""),
+                    "wall_time": round(self.wall_time, 2),
+                    **self.agent.episode_info(),
+                }
+                if done:
+                    self.logger.episode(last_ep)
+                if bar is not None:
+                    post = {"ep_len": ep_len, "ep": self.episode}
+                    post.update(
+                        {k: f"{v:.3g}" for k, v in self.agent.episode_info().items() if k in ("alpha",)}
+                    )
+                    if "option" in last_ep:
+                        post["option"] = last_ep["option"]
+                    bar.set_postfix(post, refresh=False)
+                if cfg.eval_every and self.step - self.last_eval >= cfg.eval_every:
+                    self.run_eval()
+                if done and self.step - self.last_checkpoint >= cfg.checkpoint_every:
+                    self.save()
+                    self.logger.flush()
+        finally:
+            if bar is not None:
+                bar.close()
+        self.wall_time = wall0 + time.perf_counter() - start
+        self.save()
+        summary: dict[str, Any] = {"steps": self.step, "episodes": self.episode, "wall_time": self.wall_time}
+        if cfg.eval_episodes:
+            summary["final_eval"] = self.run_eval()
+        self.logger.close()
+        write_json_atomic(self.run_dir / "summary.json", summary)
+        return summary
+
+    def run_eval(self) -> dict[str, Any]:
+        if self._eval_env is None:
+            self._eval_env = make_env(self.cfg.env, self.cfg.frame_stack, self.cfg.env_kwargs)
+        res = evaluate(self.agent, self.cfg, self.cfg.eval_episodes, env=self._eval_env)
+        self.last_eval = self.step
+        scal = {"return": res["return_mean"], "length": res["length_mean"]}
+        if "success_rate" in res:
+            scal["success_rate"] = res["success_rate"]
+        self.logger.scalars(self.step, scal, "eval/")
+        return res
+
+    def close(self) -> None:
+        self.env.close()
+        if self._eval_env is not None:
+            self._eval_env.close()
+
+
+def load_agent(run_dir: str | Path, device: str | None = None) -> tuple[RunConfig, Agent, gym.Env]:
+    """Config, agent (weights from the run's checkpoint) and an environment, for evaluation."""
+    run_dir = Path(run_dir)
+    cfg = load_run_config(run_dir)
+    if device:
+        cfg.device = device
+    setup_torch(cfg)
+    ck = load_checkpoint(run_dir / "checkpoint.pt", cfg.device)
+    env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
+    agent = make_agent(cfg, env.observation_space, env.action_space)
+    try:
+        agent.load_state_dict(ck["agent"])
+    except (KeyError, RuntimeError, ValueError) as e:
+        raise CheckpointError(f"checkpoint in {run_dir} does not match its config.json: {e}") from e
+    return cfg, agent, env
