@@ -315,7 +315,8 @@ class SACAgent:
         self.buffer.add(obs, action, reward, next_obs, terminated, truncated)
         self.steps += 1
         metrics: dict[str, float] = {}
-        if self.steps >= self.learning_starts and self.steps % self.train_every == 0 and len(self.buffer) > 0:
+        ready = len(self.buffer) >= self.learner.cfg.batch_size
+        if self.steps >= self.learning_starts and self.steps % self.train_every == 0 and ready:
             for _ in range(self.gradient_steps):
                 batch = batch_to_tensors(
                     self.buffer.sample(self.learner.cfg.batch_size),

@@ -317,7 +317,7 @@ class SSOCAgent:
             extras = {"r_option": r_opt, "done_option": done_opt, "r_beta": r_beta}
             extras.update({f"next_action_{j}": float(v) for j, v in enumerate(next_a)})
             self.buffer.add(obs, action, reward, next_obs, terminated, truncated, extras)
-            if self.option_steps >= cfg.learning_starts and len(self.buffer) > 0:
+            if self.option_steps >= cfg.learning_starts and len(self.buffer) >= cfg.batch_size:
                 for _ in range(cfg.gradient_steps):
                     metrics = self._update()
                 metrics["handover"] = float(handover)

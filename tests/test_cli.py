@@ -1,0 +1,77 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from ssoc.cli import main
+
+TINY = ["--set", "hidden=[16]", "--set", "mlp_hidden=[16]", "--set", "learning_starts=20", "--set", "batch_size=8",
+        "--set", "eval_episodes=1", "--set", "threads=1", "--no-progress"]  # fmt: skip
+
+
+@pytest.mark.parametrize("cmd", [[], ["train"], ["eval"], ["demo"], ["presets"], ["envs"]])
+def test_help_everywhere(cmd, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([*cmd, "--help"])
+    assert e.value.code == 0
+    assert "usage: ssoc" in capsys.readouterr().out
+
+
+def test_unknown_env_exits_2_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--env", "NoSuchEnv-v9", "--algo", "sac", "--out", str(out), *TINY]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "unknown environment 'NoSuchEnv-v9'" in err[0]
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--preset", "nope"], "unknown preset 'nope'"),
+        (["--preset", "pendulum", "--set", "no_such_field=1"], "unknown config field(s): no_such_field"),
+        (["--preset", "pendulum", "--set", "lr=fast"], "bad value for lr"),
+        (["--preset", "pendulum", "--set", "lr"], "--set expects FIELD=VALUE"),
+        (["--preset", "pendulum", "--algo", "sac-discrete"], "continuous actions: use --algo sac"),
+        (["--preset", "pendulum", "--algo", "dqn"], "unknown algorithm 'dqn'"),
+    ],
+)
+def test_bad_input_exits_2(tmp_path, capsys, args, message):
+    out = tmp_path / "run"
+    assert main(["train", *args, "--out", str(out), "--steps", "50"]) == 2
+    assert message in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_train_eval_roundtrip_and_bad_checkpoint(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--preset", "pendulum", "--steps", "60", "--out", str(out), *TINY]) == 0
+    assert json.loads(capsys.readouterr().out.splitlines()[0])["steps"] == 60
+    assert main(["eval", str(out), "--episodes", "2"]) == 0
+    res = json.loads((out / "eval.json").read_text())
+    assert res["episodes"] == 2 and len(res["per_episode"]) == 2 and "return_std" in res
+    assert main(["train", "--resume", str(out), "--steps", "80", "--no-progress"]) == 0
+    (out / "checkpoint.pt").write_bytes(b"\x00truncated")
+    capsys.readouterr()
+    assert main(["eval", str(out)]) == 2
+    assert "unreadable checkpoint" in capsys.readouterr().err
+    assert main(["eval", str(tmp_path / "nothing")]) == 2
+
+
+def test_presets_and_envs_listing(capsys):
+    assert main(["presets"]) == 0
+    out = capsys.readouterr().out
+    for name in ("corridor", "corridor-color", "corridor-instruction", "corridor-arrows", "pendulum"):
+        assert f"{name}:" in out
+    assert main(["presets", "corridor"]) == 0
+    assert "alpha_min" in capsys.readouterr().out
+    assert main(["envs"]) == 0
+
+
+def test_console_script_exit_code(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "ssoc.cli", "train", "--preset", "nope", "--out", str(tmp_path / "x")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert r.returncode == 2 and "unknown preset" in r.stderr

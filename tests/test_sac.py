@@ -1,0 +1,115 @@
+import math
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from ssoc.agents.sac import SACConfig, SACLearner, polyak_update
+from ssoc.nets import EncoderConfig
+
+OBS = gym.spaces.Box(-1, 1, (3,), np.float32)
+
+
+def tiny(action_space, **kw) -> SACLearner:
+    cfg = SACConfig(hidden=(8,), action_embed=4, encoder=EncoderConfig(mlp_hidden=(8,)), **kw)
+    return SACLearner(OBS, action_space, cfg)
+
+
+def const_out(linear: torch.nn.Linear, values) -> None:
+    """Make a linear layer output ``values`` whatever its input."""
+    with torch.no_grad():
+        linear.weight.zero_()
+        linear.bias.copy_(torch.as_tensor(values, dtype=torch.float32))
+
+
+def batch(n, act):
+    return {
+        "obs": {"obs": torch.randn(n, 3)},
+        "next_obs": {"obs": torch.randn(n, 3)},
+        "action": act,
+        "reward": torch.tensor([0.5, -1.0, 0.0])[:n],
+        "terminated": torch.tensor([0.0, 1.0, 0.0])[:n],
+        "weights": torch.ones(n),
+        "extras": {},
+    }
+
+
+def test_discrete_critic_target_by_hand():
+    learner = tiny(gym.spaces.Discrete(3), init_alpha=0.5)
+    const_out(learner.actor.net[-1], [0.0, math.log(2.0), math.log(5.0)])  # probs 1/8, 2/8, 5/8
+    const_out(learner.target_critic.q1.net[-1], [1.0, 2.0, 3.0])
+    const_out(learner.target_critic.q2.net[-1], [1.5, 1.0, 4.0])  # min: 1, 1, 3
+    b = batch(3, torch.tensor([0, 1, 2]))
+    y = learner.critic_target(b["next_obs"], b["reward"], b["terminated"])
+    p = np.array([1, 2, 5]) / 8
+    v = float((p * (np.array([1.0, 1.0, 3.0]) - 0.5 * np.log(p))).sum())
+    expected = [0.5 + 0.99 * v, -1.0, 0.0 + 0.99 * v]  # the terminal transition does not bootstrap
+    torch.testing.assert_close(y, torch.tensor(expected, dtype=torch.float32), rtol=1e-5, atol=1e-5)
+
+
+def test_continuous_critic_target_by_hand(monkeypatch):
+    learner = tiny(gym.spaces.Box(-2, 2, (1,), np.float32), init_alpha=0.2)
+    const_out(learner.target_critic.q1.net[-1], [3.0])
+    const_out(learner.target_critic.q2.net[-1], [2.0])
+    logp = torch.tensor([-0.7, 0.1, 1.3])
+    monkeypatch.setattr(learner.actor, "sample", lambda s, cond=None, deterministic=False: (torch.zeros(3, 1), logp))
+    b = batch(3, torch.zeros(3, 1))
+    y = learner.critic_target(b["next_obs"], b["reward"], b["terminated"])
+    v = 2.0 - 0.2 * logp
+    torch.testing.assert_close(y, torch.stack([0.5 + 0.99 * v[0], torch.tensor(-1.0), 0.99 * v[2]]))
+
+
+def test_truncation_bootstraps_termination_does_not():
+    learner = tiny(gym.spaces.Discrete(2))
+    nxt = {"obs": torch.randn(2, 3)}
+    y_trunc = learner.critic_target(nxt, torch.zeros(2), torch.zeros(2))  # truncated: terminal flag 0
+    y_term = learner.critic_target(nxt, torch.zeros(2), torch.ones(2))
+    assert (y_trunc != 0).all() and (y_term == 0).all()
+
+
+def _alpha_after_updates(target_entropy: float) -> float:
+    torch.manual_seed(0)
+    learner = tiny(gym.spaces.Box(-1, 1, (1,), np.float32), target_entropy=target_entropy)
+    for _ in range(5):
+        learner.update(batch(3, torch.zeros(3, 1)))
+    return learner.alpha
+
+
+def test_alpha_loss_sign():
+    # A fresh tanh-Gaussian policy has entropy around 0 nats: above a target of -5, below a target of +5.
+    assert _alpha_after_updates(-5.0) < 1.0  # entropy above target -> alpha decreases
+    assert _alpha_after_updates(5.0) > 1.0  # entropy below target -> alpha increases
+
+
+def test_default_target_entropies():
+    assert tiny(gym.spaces.Box(-1, 1, (2,), np.float32)).target_entropy == -2.0
+    assert math.isclose(tiny(gym.spaces.Discrete(6)).target_entropy, 0.98 * math.log(6))
+    assert math.isclose(tiny(gym.spaces.Discrete(6), target_entropy_scale=0.5).target_entropy, 0.5 * math.log(6))
+
+
+def test_update_moves_critics_and_polyak_targets():
+    torch.manual_seed(1)
+    learner = tiny(gym.spaces.Discrete(3))
+    before = [p.clone() for p in learner.critic.parameters()]
+    tbefore = [p.clone() for p in learner.target_critic.parameters()]
+    m = learner.update(batch(3, torch.tensor([0, 1, 2])))
+    assert {"critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy"} <= m.keys()
+    after = list(learner.critic.parameters())
+    assert any(not torch.equal(a, b) for a, b in zip(before, after, strict=True))
+    for tb, ta, on in zip(tbefore, learner.target_critic.parameters(), after, strict=True):
+        torch.testing.assert_close(ta, 0.995 * tb + 0.005 * on)
+
+
+def test_polyak_update():
+    a, b = torch.nn.Linear(2, 2), torch.nn.Linear(2, 2)
+    wa, wb = a.weight.detach().clone(), b.weight.detach().clone()
+    polyak_update(a, b, 0.25)
+    torch.testing.assert_close(b.weight.detach(), 0.75 * wb + 0.25 * wa)
+
+
+def test_action_scaling_roundtrip():
+    learner = tiny(gym.spaces.Box(np.array([-2.0], np.float32), np.array([4.0], np.float32)))
+    a = torch.tensor([[-2.0], [1.0], [4.0]])
+    torch.testing.assert_close(learner.to_unit_action(a), torch.tensor([[-1.0], [0.0], [1.0]]))
+    acts = learner.act_tensor({"obs": torch.randn(50, 3)})
+    assert ((acts >= -2) & (acts <= 4)).all()

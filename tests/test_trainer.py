@@ -1,0 +1,106 @@
+import csv
+import json
+
+import pytest
+import torch
+from conftest import tiny_config
+
+from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic
+from ssoc.trainer import Trainer, load_agent
+
+
+def params(trainer: Trainer) -> list[torch.Tensor]:
+    return [p.detach().clone() for p in trainer.agent.learner.parameters()]
+
+
+def run(tmp_path, name, **kw):
+    cfg = tiny_config(**kw)
+    t = Trainer(cfg, tmp_path / name, progress=False)
+    summary = t.train()
+    t.close()
+    return t, summary
+
+
+def test_end_to_end_run_directory(tmp_path):
+    t, summary = run(tmp_path, "run")
+    d = tmp_path / "run"
+    info = json.loads((d / "config.json").read_text())
+    assert info["seed"] == 0 and info["config"]["algo"] == "sac"
+    assert {"torch", "gymnasium", "numpy", "python"} <= info["versions"].keys()
+    assert "git_commit" in info and "command" in info
+    rows = list(csv.DictReader((d / "episodes.csv").open()))
+    assert rows and int(rows[-1]["step"]) <= 300 and {"return", "length", "alpha"} <= rows[0].keys()
+    tags = {r["tag"] for r in csv.DictReader((d / "scalars.csv").open())}
+    assert {"train/critic_loss", "train/alpha", "train/entropy", "eval/return"} <= tags
+    assert summary["steps"] == 300 and "final_eval" in summary
+    assert any((d / "tb").iterdir())
+    ck = load_checkpoint(d / "checkpoint.pt")
+    assert ck["step"] == 300 and "replay" in ck["buffers"]
+
+
+def test_same_seed_same_result(tmp_path):
+    a, _ = run(tmp_path, "a", seed=3)
+    b, _ = run(tmp_path, "b", seed=3)
+    c, _ = run(tmp_path, "c", seed=4)
+    for x, y in zip(params(a), params(b), strict=True):
+        assert torch.equal(x, y)
+    assert any(not torch.equal(x, y) for x, y in zip(params(a), params(c), strict=True))
+
+
+def test_resume_is_exact(tmp_path):
+    full, _ = run(tmp_path, "full")
+    cfg = tiny_config()
+    t = Trainer(cfg, tmp_path / "cut", progress=False)
+    assert t.train(stop_after=170) == {"interrupted_at": 170}
+    t.close()
+    ck = load_checkpoint(tmp_path / "cut" / "checkpoint.pt")
+    assert 100 <= ck["step"] < 170  # the last episode-boundary checkpoint before the interruption
+    resumed = Trainer(cfg, tmp_path / "cut", resume=True, progress=False)
+    assert resumed.step == ck["step"]
+    resumed.train()
+    resumed.close()
+    for x, y in zip(params(full), params(resumed), strict=True):
+        assert torch.equal(x, y)
+    steps = [int(r["step"]) for r in csv.DictReader((tmp_path / "cut" / "episodes.csv").open())]
+    full_steps = [int(r["step"]) for r in csv.DictReader((tmp_path / "full" / "episodes.csv").open())]
+    assert steps == full_steps  # rows past the checkpoint were dropped, then written again once
+
+
+def test_existing_run_dir_is_refused(tmp_path):
+    run(tmp_path, "run")
+    with pytest.raises(ValueError, match="already holds a run"):
+        Trainer(tiny_config(), tmp_path / "run", progress=False)
+
+
+def test_atomic_save_leaves_old_file_on_failure(tmp_path):
+    path = tmp_path / "ck.pt"
+    save_atomic({"format": 1, "x": torch.ones(2)}, path)
+
+    class Unpicklable:
+        def __reduce__(self):
+            raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError):
+        save_atomic({"format": 1, "x": Unpicklable()}, path)
+    assert torch.equal(load_checkpoint(path)["x"], torch.ones(2))
+    assert [p.name for p in tmp_path.iterdir()] == ["ck.pt"]  # no temp file left behind
+
+
+def test_bad_checkpoints(tmp_path):
+    (tmp_path / "garbage.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="unreadable"):
+        load_checkpoint(tmp_path / "garbage.pt")
+    torch.save({"a": torch.ones(1)}, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="not an ssoc checkpoint"):
+        load_checkpoint(tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_load_agent_for_eval(tmp_path):
+    run(tmp_path, "run")
+    cfg, agent, env = load_agent(tmp_path / "run")
+    obs, _ = env.reset(seed=0)
+    a = agent.act(obs, explore=False)
+    assert env.action_space.contains(a)
+    env.close()
