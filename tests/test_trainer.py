@@ -3,8 +3,8 @@ import json
 
 import pytest
 import torch
-from conftest import tiny_config
 
+from conftest import tiny_config
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic
 from ssoc.trainer import Trainer, load_agent
 
