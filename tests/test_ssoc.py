@@ -82,7 +82,8 @@ def test_inter_option_reward_on_scripted_sequence():
     b = agent.buffer.sample(3)
     while len({round(float(o[0]), 1) for o in b.obs}) < 3:
         b = agent.buffer.sample(3)
-    by_x = {round(float(o[0]), 1): (r, d) for o, r, d in zip(b.obs, b.extras["r_option"], b.extras["done_option"], strict=False)}
+    cols = zip(b.obs, b.extras["r_option"], b.extras["done_option"], strict=True)
+    by_x = {round(float(o[0]), 1): (r, d) for o, r, d in cols}
     assert set(by_x) == {0.6, 0.7, 0.8}
     assert by_x[0.6] == (0.0, 0.0)  # 0.6 -> 0.7: still a state the frozen option fails in
     assert by_x[0.7] == (1.0, 1.0)  # 0.7 -> 0.2: hand-over, +1 and the option's return ends
