@@ -408,9 +408,7 @@ def test_min_tree() -> None:
 
 
 def _vector_buffer(n: int, capacity: int, per: PERConfig, seed: int = 0) -> ReplayBuffer:
-    rb = ReplayBuffer(
-        spaces.Box(-1e9, 1e9, (1,), np.float32), spaces.Discrete(2), capacity, prioritized=per, seed=seed
-    )
+    rb = ReplayBuffer(spaces.Box(-1e9, 1e9, (1,), np.float32), spaces.Discrete(2), capacity, prioritized=per, seed=seed)
     for i in range(n):
         rb.add(np.array([i], np.float32), 0, 0.0, np.array([i + 1], np.float32), False, False)
     return rb
@@ -477,9 +475,7 @@ def test_per_update_priorities_new_max_and_eviction() -> None:
 def test_per_evicted_by_frames_get_zero_priority() -> None:
     k = 3
     env = FrameStack(TagEnv([2, 5, 1], ["term", "trunc"]), k=k)
-    rb = ReplayBuffer(
-        env.observation_space, env.action_space, 40, prioritized=PERConfig(), seed=0, frame_capacity=12
-    )
+    rb = ReplayBuffer(env.observation_space, env.action_space, 40, prioritized=PERConfig(), seed=0, frame_capacity=12)
     ref = rollout(rb, env, n_episodes=20)
     pri = rb.priorities()
     live = np.arange(rb._start, rb._written) % rb.capacity

@@ -33,9 +33,11 @@ The observation space is a ``Box`` or a ``Dict`` of ``Box`` es; each entry is st
   ring holds it *and* the frame ring still holds the oldest frame of its ``s_t`` stack (the oldest frame
   it needs at all). Both rings are FIFO and that oldest frame never decreases in insertion order, so the
   sampleable transitions are always the newest ``len(buffer)`` ones. ``frame_capacity`` defaults to
-  ``capacity + max(capacity // 4, ceil(capacity * k / tail)) + 2k`` (``k``: largest stack), which holds
-  ``capacity`` transitions when episodes (or tails) are longer than about 4 steps (``tail / k``); with
-  many shorter segments the frame ring, not the transition ring, bounds ``len(buffer)``.
+  ``capacity + max(capacity // 4, ceil(capacity * k / tail)) + 2k`` (``k``: largest stack). That holds
+  ``capacity`` transitions while they cost at most 1.25 frames each on average (episodes of 4 or more
+  steps), or ``1 + k / tail`` in tail mode (a full tail of ``tail`` transitions costs at most
+  ``tail + k`` frames); with many shorter episodes or gaps the frame ring, not the transition ring,
+  bounds ``len(buffer)``. Pass ``frame_capacity`` to trade memory for that margin.
 
 - **everything else** (vector ``Box`` es of any dtype, e.g. ``"instruction"`` / ``"goal"``) is stored per
   transition, as ``obs`` and ``next_obs`` arrays.
@@ -67,9 +69,10 @@ beta)`` and ``0 < w_i <= 1``. ``beta`` grows linearly from ``beta0`` to 1 over `
 sampleable (never written, or evicted) have priority 0 and are never drawn.
 
 The sum tree and min tree (:class:`SumTree`, :class:`MinTree`) are implemented here in numpy with
-vectorised batch search and update (``O(log n)`` per element): the maintained segment-tree packages either
-pull in a framework the project does not depend on (Ray/RLlib, TorchRL, cpprb's C++ build) or are
-unmaintained, and the tree is ~100 lines.
+vectorised batch search and update (``O(log n)`` per element). No maintained package offers just the
+trees on top of numpy: the maintained implementations are parts of larger libraries with their own buffer
+and dependency stack (TorchRL + tensordict, Ray RLlib, cpprb as a compiled whole-buffer package), and the
+trees here are about 100 lines.
 
 Saving
 ------
@@ -247,6 +250,8 @@ class SumTree(_SegmentTree):
         if not self.total > 0:
             raise ValueError("cannot search a sum tree whose total is 0")
         v = np.array(values, dtype=np.float64).reshape(-1)
+        if v.size == 0:
+            return np.zeros(0, dtype=np.int64)
         node = np.ones(v.shape, dtype=np.int64)
         tree = self._tree
         while self._size > 1 and node[0] < self._size:  # all searches are at the same depth
@@ -476,12 +481,8 @@ class ReplayBuffer:
         if frame_capacity < 2 * k_max:
             raise ValueError(f"frame_capacity must be >= 2k = {2 * k_max}, got {frame_capacity}")
         self.frame_capacity = int(frame_capacity)
-        self._frames = {
-            n: _FrameStore(entries[n].shape, self.capacity, self.frame_capacity) for n in self._frame_keys
-        }
-        self._vec_obs = {
-            n: np.zeros((self.capacity, *entries[n].shape), entries[n].dtype) for n in self._vector_keys
-        }
+        self._frames = {n: _FrameStore(entries[n].shape, self.capacity, self.frame_capacity) for n in self._frame_keys}
+        self._vec_obs = {n: np.zeros((self.capacity, *entries[n].shape), entries[n].dtype) for n in self._vector_keys}
         self._vec_next = {n: np.zeros_like(a) for n, a in self._vec_obs.items()}
 
         # actions
@@ -537,12 +538,8 @@ class ReplayBuffer:
     def nbytes(self) -> int:
         """Bytes held by the storage arrays (frame rings, per-transition columns, trees)."""
         total = sum(f.nbytes for f in self._frames.values())
-        total += sum(a.nbytes for a in self._vec_obs.values()) + sum(
-            a.nbytes for a in self._vec_next.values()
-        )
-        total += (
-            self._actions.nbytes + self._rewards.nbytes + self._terminated.nbytes + self._truncated.nbytes
-        )
+        total += sum(a.nbytes for a in self._vec_obs.values()) + sum(a.nbytes for a in self._vec_next.values())
+        total += self._actions.nbytes + self._rewards.nbytes + self._terminated.nbytes + self._truncated.nbytes
         total += sum(a.nbytes for a in (self._extras or {}).values())
         if self.per is not None:
             total += self._sum._tree.nbytes + self._min._tree.nbytes
@@ -558,9 +555,7 @@ class ReplayBuffer:
     def _as_entries(self, obs: Any, what: str, copy: bool) -> dict[str, np.ndarray]:
         if self._is_dict:
             if not isinstance(obs, Mapping):
-                raise ValueError(
-                    f"{what} must be a mapping with keys {list(self._obs_spaces)}, got {type(obs)}"
-                )
+                raise ValueError(f"{what} must be a mapping with keys {list(self._obs_spaces)}, got {type(obs)}")
             if set(obs.keys()) != set(self._obs_spaces):
                 raise ValueError(f"{what} has keys {sorted(obs.keys())}, expected {sorted(self._obs_spaces)}")
             raw = {n: obs[n] for n in self._obs_spaces}
@@ -569,11 +564,7 @@ class ReplayBuffer:
         out = {}
         for name, value in raw.items():
             space = self._obs_spaces[name]
-            arr = (
-                np.array(value, dtype=space.dtype, copy=True)
-                if copy
-                else np.asarray(value, dtype=space.dtype)
-            )
+            arr = np.array(value, dtype=space.dtype, copy=True) if copy else np.asarray(value, dtype=space.dtype)
             if arr.shape != space.shape:
                 label = what if not self._is_dict else f"{what}[{name!r}]"
                 raise ValueError(f"{label} has shape {arr.shape}, expected {space.shape}")
@@ -603,9 +594,7 @@ class ReplayBuffer:
         if self._extras_names is None:  # the first add fixes the names
             self._extras_names = given
         elif set(given) != set(self._extras_names):
-            raise ValueError(
-                f"extras keys {sorted(given)} differ from the first add's {sorted(self._extras_names)}"
-            )
+            raise ValueError(f"extras keys {sorted(given)} differ from the first add's {sorted(self._extras_names)}")
         if not given:
             return None
         out = {}
@@ -755,9 +744,7 @@ class ReplayBuffer:
         idx = np.asarray(indices)
         td = np.asarray(td_errors, dtype=np.float64)
         if idx.ndim != 1 or td.shape != idx.shape:
-            raise ValueError(
-                f"indices and td_errors must be 1-D of equal length, got {idx.shape} and {td.shape}"
-            )
+            raise ValueError(f"indices and td_errors must be 1-D of equal length, got {idx.shape} and {td.shape}")
         if idx.size and not np.issubdtype(idx.dtype, np.integer):
             raise ValueError(f"indices must be integers, got dtype {idx.dtype}")
         idx = idx.astype(np.int64)
@@ -864,9 +851,7 @@ class ReplayBuffer:
         config = self._config()
         if sd["config"] != config:
             diff = sorted(k for k in config if sd["config"].get(k) != config[k])
-            raise ValueError(
-                f"replay state_dict was saved by a differently configured buffer (differs: {diff})"
-            )
+            raise ValueError(f"replay state_dict was saved by a differently configured buffer (differs: {diff})")
         for name, dst in (
             ("actions", self._actions),
             ("rewards", self._rewards),
@@ -901,9 +886,7 @@ class ReplayBuffer:
                         next_obs={n: _to_numpy(a).copy() for n, a in tr["next_obs"].items()},
                         terminated=bool(tr["terminated"]),
                         truncated=bool(tr["truncated"]),
-                        extras=None
-                        if tr["extras"] is None
-                        else {n: float(v) for n, v in tr["extras"].items()},
+                        extras=None if tr["extras"] is None else {n: float(v) for n, v in tr["extras"].items()},
                     )
                 )
         self._rng.bit_generator.state = sd["rng"]

@@ -64,8 +64,7 @@ class _ImageWrapper(gym.ObservationWrapper):
         image = np.asarray(image)
         if image.shape != self.input_image_space.shape:
             raise ValueError(
-                f"{type(self).__name__}: image has shape {image.shape}, "
-                f"expected {self.input_image_space.shape}"
+                f"{type(self).__name__}: image has shape {image.shape}, expected {self.input_image_space.shape}"
             )
         return image
 
@@ -196,9 +195,7 @@ class FrameStack(_ImageWrapper, gym.utils.RecordConstructorArgs):
         self._pos = 0
         self._empty = True
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[Any, dict[str, Any]]:
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         self._empty = True
         return super().reset(seed=seed, options=options)
 
