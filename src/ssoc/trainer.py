@@ -336,12 +336,10 @@ class Trainer:
                 if done:
                     self.logger.episode(last_ep)
                 if bar is not None:
-                    post = {"ep_len": ep_len, "ep": self.episode}
-                    post.update(
-                        {k: f"{v:.3g}" for k, v in self.agent.episode_info().items() if k in ("alpha",)}
-                    )
-                    if "option" in last_ep:
-                        post["option"] = last_ep["option"]
+                    post: dict[str, Any] = {"ep_len": ep_len, "ep": self.episode}
+                    for key in ("option", "alpha", "updates"):
+                        if key in last_ep:
+                            post[key] = f"{last_ep[key]:.3g}" if key == "alpha" else int(last_ep[key])
                     bar.set_postfix(post, refresh=False)
                 if cfg.eval_every and self.step - self.last_eval >= cfg.eval_every:
                     self.run_eval()

@@ -328,7 +328,7 @@ class SACAgent:
         return metrics
 
     def episode_info(self) -> dict[str, float]:
-        return {"alpha": self.learner.alpha}
+        return {"alpha": self.learner.alpha, "updates": float(self.learner.updates)}
 
     def state_dict(self) -> dict:
         return {

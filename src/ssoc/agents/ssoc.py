@@ -525,7 +525,11 @@ class SSOCAgent:
 
     # ------------------------------------------------------------------ logging
     def episode_info(self) -> dict[str, float]:
-        info: dict[str, float] = {"option": float(self.k), "alpha": self.current.learner.alpha}
+        info: dict[str, float] = {
+            "option": float(self.k),
+            "alpha": self.current.learner.alpha,
+            "updates": float(self.option_updates),
+        }
         counts = getattr(self, "_ep_counts", np.zeros(self.cfg.max_options))
         total = max(int(counts.sum()), 1)
         for i in range(self.cfg.max_options):
