@@ -1,0 +1,28 @@
+"""Stand-alone Gymnasium environments of ssoc (never import agents or torch from here).
+
+Importing this package registers the corridor family with Gymnasium (entry points are strings, so
+registration loads nothing heavy):
+
+- ``ssoc/Corridor-v0``: plain corridor, gray ``(36, 64, 1)`` images.
+- ``ssoc/CorridorColor-v0``: RGB ``(36, 64, 3)``; green/red cues before junctions.
+- ``ssoc/CorridorInstruction-v0``: ``Dict(image, instruction)``; left/centre/right instruction.
+- ``ssoc/CorridorArrows-v0``: ``Dict(image, goal)``; arrows show the way to the goal.
+
+All have a 1000-step time limit (``gymnasium.make(id, max_episode_steps=N)`` changes it).
+"""
+
+from gymnasium.envs.registration import register, registry
+
+CORRIDOR_IDS = {
+    "ssoc/Corridor-v0": "ssoc.envs.corridor.env:CorridorEnv",
+    "ssoc/CorridorColor-v0": "ssoc.envs.corridor.env:CorridorColorEnv",
+    "ssoc/CorridorInstruction-v0": "ssoc.envs.corridor.env:CorridorInstructionEnv",
+    "ssoc/CorridorArrows-v0": "ssoc.envs.corridor.env:CorridorArrowsEnv",
+}
+MAX_EPISODE_STEPS = 1000
+
+for _id, _entry in CORRIDOR_IDS.items():
+    if _id not in registry:
+        register(id=_id, entry_point=_entry, max_episode_steps=MAX_EPISODE_STEPS)
+
+__all__ = ["CORRIDOR_IDS", "MAX_EPISODE_STEPS"]

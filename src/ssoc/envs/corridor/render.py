@@ -1,0 +1,414 @@
+"""First-person offscreen rendering of a corridor layout with Panda3D's software renderer.
+
+Each :class:`CorridorRenderer` owns its own ``GraphicsEngine``, scene graph, cameras and offscreen
+buffers on the shared ``TinyOffscreenGraphicsPipe`` (``p3tinydisplay``: no GPU, no display
+needed), so several renderers live side by side in one process and never render each other's
+buffers. Pixels are bit-exact for a given state: every surface sits in the ``fixed`` cull bin with
+a sort key derived from its grid position, so draw order never depends on creation history.
+
+Scene: white walls (one merged mesh of straight runs), one floor quad and one ceiling quad under
+the whole maze, an ambient light and one directional light. Walls use Materials (tinydisplay
+would apply vertex colours twice under lighting). The shading normals of the walls are tilted
+upwards (a wrap-lighting trick) so that all four wall orientations receive some direct light and
+get four clearly different shades; with flat normals the two walls facing away from a single
+directional light would both be lit by the ambient term alone and look the same.
+
+Faces that a task may decorate (colour cues, arrows) are separate nodes whose material/texture is
+switched per episode; "gates" (walls closing a branch for one episode) are stashed/unstashed.
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import weakref
+from collections.abc import Iterable
+
+import numpy as np
+
+from ssoc.envs.corridor.layout import Cell, Layout, step
+
+__all__ = ["CorridorRenderer", "FACE_STYLES", "Face"]
+
+Face = tuple[int, int, int]
+"""A wall face ``(row, col, d)``: side ``d`` of floor cell ``(row, col)``."""
+
+FACE_STYLES = ("plain", "green", "red", "arrow_left", "arrow_right", "arrow_down", "arrow_up")
+
+WALL_HEIGHT = 2.0
+CAMERA_HEIGHT = 1.0
+AMBIENT = 0.30
+DIFFUSE = 0.78
+LIGHT_ELEVATION_DEG = 60.0
+# Horizontal azimuth with tan = 1/3 spreads the four wall shades evenly.
+LIGHT_AZIMUTH_DEG = math.degrees(math.atan2(1.0, 3.0))
+# Tilt so that the wall facing away from the light gets exactly zero direct light:
+# tan(tilt) * tan(elevation) = cos(azimuth).
+NORMAL_TILT_RAD = math.atan(math.cos(math.radians(LIGHT_AZIMUTH_DEG)) / math.tan(math.radians(LIGHT_ELEVATION_DEG)))
+FLOOR_GRAY = 0.42
+CEILING_GRAY = 0.55
+COLORS = {
+    "white": (1.0, 1.0, 1.0),
+    "green": (0.10, 0.80, 0.15),
+    "red": (0.85, 0.10, 0.10),
+    "floor": (FLOOR_GRAY,) * 3,
+    "ceiling": (CEILING_GRAY,) * 3,
+}
+
+_PIPE = None
+_LIVE: weakref.WeakSet[CorridorRenderer] = weakref.WeakSet()
+
+
+def _pipe():  # noqa: ANN202 - panda3d type
+    """The process-wide TinyOffscreenGraphicsPipe (configures Panda3D on first use)."""
+    global _PIPE
+    if _PIPE is None:
+        from panda3d.core import GraphicsPipeSelection, loadPrcFileData
+
+        loadPrcFileData(
+            "ssoc-corridor",
+            "load-display p3tinydisplay\nwindow-type offscreen\naudio-library-name null\nsync-video #f\n"
+            "notify-level-display error\n",
+        )
+        sel = GraphicsPipeSelection.getGlobalPtr()
+        pipe = sel.makePipe("TinyOffscreenGraphicsPipe", "p3tinydisplay")
+        if pipe is None:
+            raise RuntimeError("Panda3D could not create a TinyOffscreenGraphicsPipe (p3tinydisplay missing?)")
+        _PIPE = pipe
+    return _PIPE
+
+
+@atexit.register
+def _close_all() -> None:
+    for r in list(_LIVE):
+        r.close()
+
+
+def _arrow_image(size: int = 64) -> np.ndarray:
+    """A right-pointing dark arrow on white, as a ``(size, size)`` uint8 image (row 0 = top)."""
+    v, u = np.mgrid[0:size, 0:size]
+    x = (u + 0.5) / size
+    y = (v + 0.5) / size - 0.5
+    shaft = (x >= 0.12) & (x <= 0.58) & (np.abs(y) <= 0.09)
+    head = (x >= 0.52) & (x <= 0.88) & (np.abs(y) <= 0.26 * (0.88 - x) / 0.36)
+    img = np.full((size, size), 255, np.uint8)
+    img[shaft | head] = 25
+    return img
+
+
+def _heading_vec(d: int) -> tuple[float, float]:
+    return ((0.0, 1.0), (1.0, 0.0), (0.0, -1.0), (-1.0, 0.0))[d]
+
+
+class CorridorRenderer:
+    """Renders first-person views of one layout.
+
+    Args:
+        layout: the maze.
+        image_size: observation size ``(height, width)``.
+        view_size: size ``(height, width)`` of the larger view from :meth:`render_view`.
+        fov_deg: horizontal field of view in degrees.
+        special_faces: wall faces that may get a per-episode style (see :meth:`set_face_styles`).
+    """
+
+    def __init__(
+        self,
+        layout: Layout,
+        image_size: tuple[int, int] = (36, 64),
+        view_size: tuple[int, int] = (240, 426),
+        fov_deg: float = 90.0,
+        special_faces: Iterable[Face] = (),
+    ) -> None:
+        from panda3d import core as p3d
+
+        self._p3d = p3d
+        self.layout = layout
+        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.view_size = (int(view_size[0]), int(view_size[1]))
+        self.fov_deg = float(fov_deg)
+        self._closed = False
+        pipe = _pipe()
+        self._engine = p3d.GraphicsEngine(pipe)
+        self._root = p3d.NodePath("corridor")
+        self._rig = self._root.attachNewNode("rig")
+        self._materials = {k: self._material(v) for k, v in COLORS.items()}
+        self._textures = self._make_textures()
+        self._setup_lights()
+        self._special: dict[Face, object] = {}
+        self._styles: dict[Face, str] = {}
+        self._gates: dict[tuple[Cell, Cell], object] = {}
+        self._active_gates: set[tuple[Cell, Cell]] = set()
+        self._build_static(set(special_faces))
+        self._obs = self._make_output("obs", self.image_size)
+        self._view = None
+        _LIVE.add(self)
+
+    # ------------------------------------------------------------------ setup
+    def _material(self, rgb: tuple[float, float, float]):  # noqa: ANN202
+        m = self._p3d.Material()
+        m.setAmbient((*rgb, 1.0))
+        m.setDiffuse((*rgb, 1.0))
+        return m
+
+    def _make_textures(self) -> dict[str, object]:
+        p3d = self._p3d
+        right = _arrow_image()
+        imgs = {
+            "arrow_right": right,
+            "arrow_left": right[:, ::-1],
+            "arrow_down": np.rot90(right, k=-1),  # rotate clockwise: right -> down
+            "arrow_up": np.rot90(right, k=1),
+        }
+        out = {}
+        for name, img in imgs.items():
+            tex = p3d.Texture(name)
+            h, w = img.shape
+            tex.setup2dTexture(w, h, p3d.Texture.TUnsignedByte, p3d.Texture.FLuminance)
+            tex.setRamImage(np.ascontiguousarray(img[::-1]).tobytes())  # Panda rows are bottom-up
+            tex.setMinfilter(p3d.SamplerState.FTLinearMipmapLinear)
+            tex.setMagfilter(p3d.SamplerState.FTLinear)
+            tex.setWrapU(p3d.SamplerState.WMClamp)
+            tex.setWrapV(p3d.SamplerState.WMClamp)
+            out[name] = tex
+        return out
+
+    def _setup_lights(self) -> None:
+        p3d = self._p3d
+        amb = p3d.AmbientLight("ambient")
+        amb.setColor((AMBIENT, AMBIENT, AMBIENT, 1.0))
+        self._root.setLight(self._root.attachNewNode(amb))
+        sun = p3d.DirectionalLight("sun")
+        sun.setColor((DIFFUSE, DIFFUSE, DIFFUSE, 1.0))
+        az, el = math.radians(LIGHT_AZIMUTH_DEG), math.radians(LIGHT_ELEVATION_DEG)
+        to_light = (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
+        sun.setDirection(p3d.LVector3(-to_light[0], -to_light[1], -to_light[2]))
+        self._root.setLight(self._root.attachNewNode(sun))
+
+    def _geom_node(self, name: str, quads: list, textured: bool = False):  # noqa: ANN202
+        """One GeomNode from quads ``(corners[4], normal, uvs[4] | None)`` (corners counter-clockwise)."""
+        p3d = self._p3d
+        fmt = p3d.GeomVertexFormat.getV3n3t2() if textured else p3d.GeomVertexFormat.getV3n3()
+        vdata = p3d.GeomVertexData(name, fmt, p3d.Geom.UHStatic)
+        vdata.uncleanSetNumRows(4 * len(quads))
+        vw = p3d.GeomVertexWriter(vdata, "vertex")
+        nw = p3d.GeomVertexWriter(vdata, "normal")
+        tw = p3d.GeomVertexWriter(vdata, "texcoord") if textured else None
+        tris = p3d.GeomTriangles(p3d.Geom.UHStatic)
+        for i, (corners, normal, uvs) in enumerate(quads):
+            for k, v in enumerate(corners):
+                vw.setData3(*v)
+                nw.setData3(*normal)
+                if tw is not None:
+                    tw.setData2(*(uvs[k] if uvs is not None else (0.0, 0.0)))
+            b = 4 * i
+            tris.addVertices(b, b + 1, b + 2)
+            tris.addVertices(b, b + 2, b + 3)
+        geom = p3d.Geom(vdata)
+        geom.addPrimitive(tris)
+        node = p3d.GeomNode(name)
+        node.addGeom(geom)
+        return node
+
+    def _wall_quad(self, x0: float, y0: float, x1: float, y1: float, d: int) -> tuple:
+        """Quad of a wall on segment ``(x0,y0)-(x1,y1)`` closing side ``d`` of a cell, seen from inside."""
+        fx, fy = _heading_vec(d)  # viewer looks towards the wall
+        rx, ry = fy, -fx  # viewer's right
+        # order endpoints so that a goes to b along the viewer's right
+        if (x1 - x0) * rx + (y1 - y0) * ry < 0:
+            x0, y0, x1, y1 = x1, y1, x0, y0
+        h = WALL_HEIGHT
+        corners = [(x0, y0, 0.0), (x1, y1, 0.0), (x1, y1, h), (x0, y0, h)]
+        c, s = math.cos(NORMAL_TILT_RAD), math.sin(NORMAL_TILT_RAD)
+        normal = (-fx * c, -fy * c, s)  # inward, tilted up
+        uvs = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]
+        return (corners, normal, uvs)
+
+    def _face_quad(self, face: Face) -> tuple:
+        r, c, d = face
+        return self._wall_quad(*self.layout.face_segment((r, c), d), d)
+
+    def _attach(self, node, sort: int, material: str):  # noqa: ANN001, ANN202
+        np_ = self._root.attachNewNode(node)
+        np_.setMaterial(self._materials[material], 1)
+        np_.setBin("fixed", sort)
+        return np_
+
+    def _build_static(self, special: set[Face]) -> None:
+        lay = self.layout
+        faces = set(lay.wall_faces)
+        bad = special - faces
+        if bad:
+            raise ValueError(f"special faces are not wall faces of the layout: {sorted(bad)[:5]}")
+        plain = faces - special
+        quads = []
+        seen: set[Face] = set()
+        for f in sorted(plain):
+            if f in seen:
+                continue
+            r, c, d = f
+            dr, dc = (0, 1) if d in (0, 2) else (1, 0)
+            rr, cc = r, c
+            while (rr - dr, cc - dc, d) in plain:
+                rr, cc = rr - dr, cc - dc
+            xs, ys = [], []
+            while (rr, cc, d) in plain:
+                seen.add((rr, cc, d))
+                x0, y0, x1, y1 = lay.face_segment((rr, cc), d)
+                xs += [x0, x1]
+                ys += [y0, y1]
+                rr, cc = rr + dr, cc + dc
+            quads.append(self._wall_quad(min(xs), min(ys), max(xs), max(ys), d))
+        if quads:
+            self._attach(self._geom_node("walls", quads), 0, "white")
+        w, h = lay.extent
+        floor = [((0, 0, 0), (w, 0, 0), (w, h, 0), (0, h, 0))]
+        ceil = [((0, 0, WALL_HEIGHT), (0, h, WALL_HEIGHT), (w, h, WALL_HEIGHT), (w, 0, WALL_HEIGHT))]
+        self._attach(self._geom_node("floor", [(floor[0], (0, 0, 1), None)]), 1, "floor")
+        self._attach(self._geom_node("ceiling", [(ceil[0], (0, 0, -1), None)]), 2, "ceiling")
+        for f in sorted(special):
+            node = self._geom_node(f"face{f}", [self._face_quad(f)], textured=True)
+            self._special[f] = self._attach(node, 10 + self._face_key(f), "white")
+            self._styles[f] = "plain"
+
+    def _face_key(self, f: Face) -> int:
+        return (f[0] * self.layout.width + f[1]) * 4 + f[2]
+
+    def _make_output(self, name: str, size: tuple[int, int]) -> dict:
+        p3d = self._p3d
+        h, w = size
+        fb = p3d.FrameBufferProperties()
+        fb.setRgbColor(True)
+        fb.setDepthBits(16)
+        buf = self._engine.makeOutput(
+            _pipe(), name, 0, fb, p3d.WindowProperties.size(w, h), p3d.GraphicsPipe.BFRefuseWindow
+        )
+        if buf is None:
+            raise RuntimeError(f"Panda3D could not create a {w}x{h} offscreen buffer")
+        buf.setClearColor((0.0, 0.0, 0.0, 1.0))
+        tex = p3d.Texture(name)
+        buf.addRenderTexture(tex, p3d.GraphicsOutput.RTMCopyRam, p3d.GraphicsOutput.RTPColor)
+        lens = p3d.PerspectiveLens()
+        hfov = self.fov_deg
+        vfov = 2 * math.degrees(math.atan(math.tan(math.radians(hfov / 2)) * h / w))
+        lens.setFov(hfov, vfov)
+        lens.setNearFar(0.05, 500.0)
+        cam = p3d.Camera(f"{name}-cam")
+        cam.setLens(lens)
+        cam_np = self._rig.attachNewNode(cam)
+        dr = buf.makeDisplayRegion()
+        dr.setCamera(cam_np)
+        return {"buffer": buf, "texture": tex, "size": (h, w)}
+
+    # ------------------------------------------------------------------ per episode
+    def set_face_styles(self, styles: dict[Face, str]) -> None:
+        """Give the listed special faces a style (see ``FACE_STYLES``); all others become plain."""
+        for f in styles:
+            if f not in self._special:
+                raise KeyError(f"face {f} was not declared special when the renderer was built")
+        for f, cur in self._styles.items():
+            new = styles.get(f, "plain")
+            if new == cur:
+                continue
+            if new not in FACE_STYLES:
+                raise ValueError(f"unknown face style {new!r}; expected one of {FACE_STYLES}")
+            np_ = self._special[f]
+            if new in ("green", "red"):
+                np_.setMaterial(self._materials[new], 1)
+                np_.clearTexture()
+            elif new == "plain":
+                np_.setMaterial(self._materials["white"], 1)
+                np_.clearTexture()
+            else:
+                np_.setMaterial(self._materials["white"], 1)
+                np_.setTexture(self._textures[new], 1)
+            self._styles[f] = new
+
+    def set_gates(self, gates: Iterable[tuple[Cell, Cell]]) -> None:
+        """Close exactly the listed edges (pairs of adjacent floor cells) with a wall."""
+        want = {self._edge(a, b) for a, b in gates}
+        for e in self._active_gates - want:
+            self._gates[e].stash()
+        for e in want - self._active_gates:
+            if e not in self._gates:
+                self._gates[e] = self._make_gate(e)
+            self._gates[e].unstash()
+        self._active_gates = want
+
+    @staticmethod
+    def _edge(a: Cell, b: Cell) -> tuple[Cell, Cell]:
+        return (a, b) if a <= b else (b, a)
+
+    def _make_gate(self, e: tuple[Cell, Cell]):  # noqa: ANN202
+        a, b = e
+        d_ab = next((d for d in range(4) if step(a, d) == b), None)
+        if d_ab is None or not (self.layout.is_open(a) and self.layout.is_open(b)):
+            raise ValueError(f"gate {e} is not an edge between adjacent floor cells")
+        seg = self.layout.face_segment(a, d_ab)
+        quads = [self._wall_quad(*seg, d_ab), self._wall_quad(*seg, (d_ab + 2) % 4)]
+        node = self._geom_node(f"gate{e}", quads)
+        key = 100000 + self._face_key((a[0], a[1], d_ab))
+        np_ = self._attach(node, key, "white")
+        np_.stash()
+        return np_
+
+    # ------------------------------------------------------------------ rendering
+    def set_pose(self, x: float, y: float, heading: float) -> None:
+        """Place the camera at ``(x, y)`` (camera height 1 m), looking along ``heading`` (radians)."""
+        self._rig.setPosHpr(x, y, CAMERA_HEIGHT, math.degrees(heading) - 90.0, 0.0, 0.0)
+
+    def _read(self, out: dict) -> np.ndarray:
+        h, w = out["size"]
+        data = out["texture"].getRamImageAs("RGB")
+        return np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1]
+
+    def render(self) -> np.ndarray:
+        """Render the observation: an ``(H, W, 3)`` uint8 RGB view (a fresh array)."""
+        self._check_open()
+        self._engine.renderFrame()
+        return np.ascontiguousarray(self._read(self._obs))
+
+    def render_gray(self) -> np.ndarray:
+        """Render the observation as ``(H, W, 1)`` uint8 luma (ITU-R 601, exact for gray surfaces)."""
+        self._check_open()
+        self._engine.renderFrame()
+        rgb = self._read(self._obs).astype(np.uint32)
+        y = (rgb[..., 0] * 299 + rgb[..., 1] * 587 + rgb[..., 2] * 114 + 500) // 1000
+        return y.astype(np.uint8)[..., None]
+
+    def render_view(self) -> np.ndarray:
+        """Render the larger first-person view (``view_size``) as an RGB uint8 array."""
+        self._check_open()
+        if self._view is None:
+            self._view = self._make_output("view", self.view_size)
+        obs_buf, view_buf = self._obs["buffer"], self._view["buffer"]
+        obs_buf.setActive(False)
+        view_buf.setActive(True)
+        try:
+            self._engine.renderFrame()
+        finally:
+            view_buf.setActive(False)
+            obs_buf.setActive(True)
+        return np.ascontiguousarray(self._read(self._view))
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError("the renderer is closed")
+
+    def close(self) -> None:
+        """Release the buffers and the scene (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._engine.removeAllWindows()
+        finally:
+            self._root.removeNode()
+            self._special.clear()
+            self._gates.clear()
+            self._obs = self._view = None
+            _LIVE.discard(self)
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` ran."""
+        return self._closed
