@@ -24,8 +24,8 @@ import numpy as np
 from gymnasium import spaces
 
 from ssoc.envs.corridor.generate import generate_layout
-from ssoc.envs.corridor.geometry import WallIndex, first_collision
-from ssoc.envs.corridor.kinematics import VehicleParams, arc_points
+from ssoc.envs.corridor.geometry import WallIndex, first_collision_prepared, prepare_segments
+from ssoc.envs.corridor.kinematics import VehicleParams
 from ssoc.envs.corridor.layout import Cell, Layout, LayoutError, load_layout
 from ssoc.envs.corridor.render import CorridorRenderer
 from ssoc.envs.corridor.tasks import TASKS, EpisodePlan, PlainTask
@@ -174,10 +174,10 @@ class CorridorEnv(gym.Env):
         if self._renderer is not None:
             self._renderer.close()
         self.layout, self.task, self._walls, self._renderer, self.layout_seed = layout, task, walls, renderer, seed
-        h, w = layout.height, layout.width
-        self._goal_grid = np.full((h, w), -1, np.int16)
         # A move shorter than this stays inside the 3x3 block of cells around its start.
         self._local_ok = self.vehicle.step_length + self.vehicle.radius < layout.cell_size
+        self._n_sub = self.vehicle.n_substeps
+        self._gate_cache: dict[frozenset, tuple[np.ndarray, tuple, dict[Cell, tuple]]] = {}
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
@@ -215,18 +215,22 @@ class CorridorEnv(gym.Env):
         start = lay.starts[si]
         plan = self.task.plan(start, self.np_random, target)
         self.plan = plan
-        self._goal_grid.fill(-1)
-        for (r, c), g in plan.goal_of.items():
-            self._goal_grid[r, c] = g
-        self._gate_segments = self._gate_array(plan)
-        self._near_override: dict[Cell, np.ndarray] = {}
-        if len(self._gate_segments):
-            for a, _b in plan.gates:
-                for dr in (-1, 0, 1):
-                    for dc in (-1, 0, 1):
-                        cell = (a[0] + dr, a[1] + dc)
-                        if cell not in self._near_override and lay.is_open(cell):
-                            self._near_override[cell] = np.concatenate([self._walls.near(cell), self._gate_segments])
+        cached = self._gate_cache.get(plan.gates)
+        if cached is None:
+            gate_segments = self._gate_array(plan)
+            gate_prepared = prepare_segments(gate_segments)
+            override: dict[Cell, tuple] = {}
+            if len(gate_segments):
+                for a, _b in plan.gates:
+                    for dr in (-1, 0, 1):
+                        for dc in (-1, 0, 1):
+                            cell = (a[0] + dr, a[1] + dc)
+                            if cell not in override and lay.is_open(cell):
+                                override[cell] = self._walls.near(cell) + gate_prepared
+            if len(self._gate_cache) >= 1024:
+                self._gate_cache.clear()
+            cached = self._gate_cache[plan.gates] = (gate_segments, gate_prepared, override)
+        self._gate_segments, self._gate_prepared, self._near_override = cached
         rend = self._renderer
         assert rend is not None
         rend.set_face_styles(plan.face_styles)
@@ -265,45 +269,61 @@ class CorridorEnv(gym.Env):
         a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
         p = self.vehicle
         x, y, th = self._pose
-        pts = arc_points(x, y, th, p.yaw_rate(a), p.speed, p.dt, p.n_substeps)
+        n = self._n_sub
+        w = p.yaw_rate(a)
+        dt = p.dt / n
+        if abs(w) < 1e-12:
+            c, sn = p.speed * dt * math.cos(th), p.speed * dt * math.sin(th)
+            xs = [x + k * c for k in range(n + 1)]
+            ys = [y + k * sn for k in range(n + 1)]
+            ths = [th] * (n + 1)
+        else:
+            kk = p.speed / w
+            ths = [th + w * dt * k for k in range(n + 1)]
+            s0, c0 = math.sin(th), math.cos(th)
+            xs = [x + kk * (math.sin(t) - s0) for t in ths]
+            ys = [y - kk * (math.cos(t) - c0) for t in ths]
         if self._local_ok:
             segs = self._near_override.get(self._cell)
             if segs is None:
                 segs = self._walls.near(self._cell)
-        elif len(self._gate_segments):
-            segs = np.concatenate([self._walls.segments, self._gate_segments])
         else:
-            segs = self._walls.segments
-        hit = first_collision(pts[:, :2], segs, p.radius)
+            segs = self._walls.prepared + self._gate_prepared
+        hit = first_collision_prepared(xs, ys, segs, p.radius)
         # Goal regions entered along the move (cells of the sub-step points).
         lay = self.layout
-        s = lay.cell_size
-        rows = lay.height - 1 - np.floor(pts[:, 1] / s).astype(np.intp)
-        cols = np.floor(pts[:, 0] / s).astype(np.intp)
-        np.clip(rows, 0, lay.height - 1, out=rows)
-        np.clip(cols, 0, lay.width - 1, out=cols)
-        gids = self._goal_grid[rows, cols]
-        reached = np.flatnonzero(gids[1:] >= 0)
-        goal_k = int(reached[0]) + 1 if len(reached) else None  # index of the first point inside a goal
+        cs = lay.cell_size
+        hgt = lay.height
+        goal_map = self.plan.goal_of
+        goal_k = None
+        last = None
+        for k in range(1, n + 1):
+            cell = (hgt - 1 - math.floor(ys[k] / cs), math.floor(xs[k] / cs))
+            if cell == last:
+                continue
+            last = cell
+            if cell in goal_map:
+                goal_k = k
+                break
         collided = False
         goal: int | None = None
         if hit is not None and (goal_k is None or hit[0] <= goal_k - 1):
             i, t = hit
-            end = pts[i] + t * (pts[i + 1] - pts[i])
+            end = (xs[i] + t * (xs[i + 1] - xs[i]), ys[i] + t * (ys[i + 1] - ys[i]), ths[i] + t * (ths[i + 1] - ths[i]))
             n_used = i + t
             collided = True
         elif goal_k is not None:
-            end = pts[goal_k]
+            end = (xs[goal_k], ys[goal_k], ths[goal_k])
             n_used = goal_k
-            goal = int(gids[goal_k])
+            goal = goal_map[cell]
         else:
-            end = pts[-1]
-            n_used = len(pts) - 1
-        nx, ny = float(end[0]), float(end[1])
-        nth = math.remainder(float(end[2]), 2 * math.pi)
+            end = (xs[n], ys[n], ths[n])
+            n_used = n
+        nx, ny = end[0], end[1]
+        nth = math.remainder(end[2], 2 * math.pi)
         self._pose = (nx, ny, nth)
-        self._cell = lay.cell_at(nx, ny)
-        self._distance += p.step_length * n_used / (len(pts) - 1)
+        self._cell = (hgt - 1 - math.floor(ny / cs), math.floor(nx / cs))
+        self._distance += p.step_length * n_used / n
         self._steps += 1
         self._traj.append((nx, ny))
         if collided:

@@ -7,6 +7,9 @@ the chords (no sampling), so thin walls cannot be tunnelled through at any speed
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
+
 import numpy as np
 
 from ssoc.envs.corridor.layout import Cell, Layout
@@ -14,6 +17,8 @@ from ssoc.envs.corridor.layout import Cell, Layout
 __all__ = [
     "WallIndex",
     "first_collision",
+    "first_collision_prepared",
+    "prepare_segments",
     "point_segment_distance",
     "segment_segment_distance",
     "wall_segments",
@@ -49,48 +54,117 @@ def segment_segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1:
     return np.where(crossing, 0.0, d)
 
 
+def _capsule_entry(ax: float, ay: float, bx: float, by: float, seg: tuple, r: float) -> float | None:
+    """First ``t`` in ``[0, 1]`` at which ``a + t (b - a)`` comes closer than ``r`` to segment ``seg``.
+
+    ``seg`` is a :func:`prepare_segments` tuple ``(x0, y0, x1, y1, ux, uy, length, ...)``. The region closer
+    than ``r`` to the segment is a capsule: a rectangle along it plus two end disks; the entry time
+    is the earliest entry into any of the three (exact, no sampling).
+    """
+    x0, y0, _x1, _y1, ux, uy, ln = seg[:7]
+    # chord in the segment's frame: s along the segment, q across it
+    sa = (ax - x0) * ux + (ay - y0) * uy
+    qa = -(ax - x0) * uy + (ay - y0) * ux
+    dx, dy = bx - ax, by - ay
+    ds = dx * ux + dy * uy
+    dq = -dx * uy + dy * ux
+    best = None
+    # rectangle 0 <= s <= ln, |q| < r
+    lo, hi = 0.0, 1.0
+    ok = True
+    if ds == 0.0:
+        ok = 0.0 <= sa <= ln
+    else:
+        t0, t1 = (0.0 - sa) / ds, (ln - sa) / ds
+        if t0 > t1:
+            t0, t1 = t1, t0
+        lo, hi = max(lo, t0), min(hi, t1)
+    if ok:
+        if dq == 0.0:
+            ok = abs(qa) < r
+        else:
+            t0, t1 = (-r - qa) / dq, (r - qa) / dq
+            if t0 > t1:
+                t0, t1 = t1, t0
+            lo, hi = max(lo, t0), min(hi, t1)
+        if ok and lo < hi:
+            best = lo
+    # end disks
+    a2 = ds * ds + dq * dq
+    for cs in (0.0, ln):
+        es, eq = sa - cs, qa
+        c = es * es + eq * eq - r * r
+        if c < 0.0:
+            return 0.0
+        if a2 == 0.0:
+            continue
+        b = es * ds + eq * dq
+        disc = b * b - a2 * c
+        if b >= 0.0 or disc <= 0.0:
+            continue
+        t = (-b - math.sqrt(disc)) / a2
+        if t <= 1.0 and (best is None or t < best):
+            best = t
+    return best
+
+
+def prepare_segments(segments: np.ndarray) -> tuple[tuple, ...]:
+    """Segments ``(m, 4)`` as tuples ``(x0, y0, x1, y1, ux, uy, length, xmin, xmax, ymin, ymax)``."""
+    out = []
+    for x0, y0, x1, y1 in np.asarray(segments, dtype=np.float64).reshape(-1, 4).tolist():
+        ln = math.hypot(x1 - x0, y1 - y0)
+        if ln == 0.0:
+            ux, uy = 1.0, 0.0
+        else:
+            ux, uy = (x1 - x0) / ln, (y1 - y0) / ln
+        out.append((x0, y0, x1, y1, ux, uy, ln, min(x0, x1), max(x0, x1), min(y0, y1), max(y0, y1)))
+    return tuple(out)
+
+
+def first_collision_prepared(
+    xs: Sequence[float], ys: Sequence[float], segments: tuple[tuple, ...], radius: float
+) -> tuple[int, float] | None:
+    """:func:`first_collision` on points given as coordinate lists and :func:`prepare_segments` output."""
+    if not segments or len(xs) < 2:
+        return None
+    r = radius
+    bx0, bx1 = min(xs) - r, max(xs) + r
+    by0, by1 = min(ys) - r, max(ys) + r
+    cand = [g for g in segments if g[8] > bx0 and g[7] < bx1 and g[10] > by0 and g[9] < by1]
+    if not cand:
+        return None
+    for i in range(len(xs) - 1):
+        ax, ay, bx, by = xs[i], ys[i], xs[i + 1], ys[i + 1]
+        cx0, cx1 = (ax, bx) if ax <= bx else (bx, ax)
+        cy0, cy1 = (ay, by) if ay <= by else (by, ay)
+        best = None
+        for g in cand:
+            if g[8] <= cx0 - r or g[7] >= cx1 + r or g[10] <= cy0 - r or g[9] >= cy1 + r:
+                continue
+            t = _capsule_entry(ax, ay, bx, by, g, r)
+            if t is not None and (best is None or t < best):
+                best = t
+        if best is not None:
+            return (i, max(0.0, best - 1e-9))
+    return None
+
+
 def first_collision(points: np.ndarray, segments: np.ndarray, radius: float) -> tuple[int, float] | None:
     """First contact of a circle of ``radius`` moving along the polyline ``points`` with ``segments``.
 
     Args:
-        points: ``(n+1, 2)`` positions; chord ``i`` goes from ``points[i]`` to ``points[i+1]``.
+        points: ``(n+1, 2)`` positions (extra columns ignored); chord ``i`` goes from ``points[i]``
+            to ``points[i+1]``.
         segments: ``(m, 4)`` walls as ``x0, y0, x1, y1``.
         radius: circle radius; contact means a distance strictly below it.
 
     Returns:
-        ``(i, t)``: the first chord ``i`` that collides, and the largest fraction ``t`` in ``[0, 1)``
-        such that moving along it up to ``t`` is still contact-free (bisection, to 1e-6 of the chord);
-        None without contact.
+        ``(i, t)``: the first chord ``i`` on which the circle touches a wall and the fraction ``t``
+        in ``[0, 1]`` along it where contact begins (the move up to ``t`` is contact-free); None
+        without contact. Exact: the swept circle is intersected analytically with each wall.
     """
-    if len(segments) == 0 or len(points) < 2:
-        return None
-    pts = points[:, :2]
-    q0 = segments[None, :, 0:2]
-    q1 = segments[None, :, 2:4]
-    # Cheap bound first: every point of a chord is within half its length of an endpoint.
-    half = 0.5 * np.sqrt(((pts[1:] - pts[:-1]) ** 2).sum(axis=1)).max()
-    dp = point_segment_distance(pts[:, None, :], q0, q1)
-    if dp.min() >= radius + half:
-        return None
-    p0 = pts[:-1, None, :]
-    p1 = pts[1:, None, :]
-    dist = segment_segment_distance(p0, p1, q0, q1).min(axis=1)
-    hits = np.flatnonzero(dist < radius)
-    if len(hits) == 0:
-        return None
-    i = int(hits[0])
-    a, b = pts[i], pts[i + 1]
-    if point_segment_distance(a[None, None, :], q0, q1).min() < radius:
-        return (i, 0.0)
-    lo, hi = 0.0, 1.0  # the chord prefix up to lo is free, up to hi touches
-    for _ in range(20):
-        mid = 0.5 * (lo + hi)
-        e = a + mid * (b - a)
-        if segment_segment_distance(a[None, None, :], e[None, None, :], q0, q1).min() < radius:
-            hi = mid
-        else:
-            lo = mid
-    return (i, lo)
+    pts = np.asarray(points, dtype=np.float64)
+    return first_collision_prepared(pts[:, 0].tolist(), pts[:, 1].tolist(), prepare_segments(segments), radius)
 
 
 def wall_segments(layout: Layout) -> np.ndarray:
@@ -130,21 +204,21 @@ class WallIndex:
         self.layout = layout
         self.segments = wall_segments(layout)
         s = layout.cell_size
-        h, w = layout.height, layout.width
+        h = layout.height
         seg = self.segments
         xmin = np.minimum(seg[:, 0], seg[:, 2])
         xmax = np.maximum(seg[:, 0], seg[:, 2])
         ymin = np.minimum(seg[:, 1], seg[:, 3])
         ymax = np.maximum(seg[:, 1], seg[:, 3])
-        self._near: dict[Cell, np.ndarray] = {}
+        self._near: dict[Cell, tuple[tuple, ...]] = {}
         for r, c in layout.open_cells:
             bx0, bx1 = (c - 1) * s, (c + 2) * s
             by0, by1 = (h - 2 - r) * s, (h + 1 - r) * s
             sel = (xmax >= bx0) & (xmin <= bx1) & (ymax >= by0) & (ymin <= by1)
-            self._near[(r, c)] = np.ascontiguousarray(seg[sel])
-        self._w = w
+            self._near[(r, c)] = prepare_segments(seg[sel])
+        self.prepared = prepare_segments(seg)
 
-    def near(self, cell: Cell) -> np.ndarray:
-        """Segments in the 3x3 neighbourhood of ``cell`` (all segments for a cell off the floor)."""
+    def near(self, cell: Cell) -> tuple[tuple, ...]:
+        """Prepared segments in the 3x3 neighbourhood of ``cell`` (all of them for a cell off the floor)."""
         got = self._near.get(cell)
-        return self.segments if got is None else got
+        return self.prepared if got is None else got

@@ -174,9 +174,16 @@ class Layout:
         r, c = cell
         return 0 <= r < self.height and 0 <= c < self.width and self.rows[r][c] in FLOOR_CHARS
 
+    @cached_property
+    def _dirs(self) -> dict[Cell, list[int]]:
+        return {c: [d for d in range(4) if self.is_open(step(c, d))] for c in self.open_cells}
+
     def open_dirs(self, cell: Cell) -> list[int]:
-        """Directions (0=N, 1=E, 2=S, 3=W) towards open neighbours of ``cell``."""
-        return [d for d in range(4) if self.is_open(step(cell, d))]
+        """Directions (0=N, 1=E, 2=S, 3=W) towards open neighbours of ``cell`` (do not modify)."""
+        got = self._dirs.get(cell)
+        if got is None:
+            return [d for d in range(4) if self.is_open(step(cell, d))]
+        return got
 
     def cells_of(self, ch: str) -> list[Cell]:
         """All cells holding character ``ch``, in reading order."""

@@ -55,6 +55,7 @@ COLORS = {
     "ceiling": (CEILING_GRAY,) * 3,
 }
 
+_QUAD_TRIS = np.array([0, 1, 2, 0, 2, 3], np.uint32)
 _PIPE = None
 _LIVE: weakref.WeakSet[CorridorRenderer] = weakref.WeakSet()
 
@@ -134,10 +135,12 @@ class CorridorRenderer:
         self._materials = {k: self._material(v) for k, v in COLORS.items()}
         self._textures = self._make_textures()
         self._setup_lights()
-        self._special: dict[Face, object] = {}
+        self._special_index: dict[Face, int] = {}
+        self._style_nodes: dict[str, object] = {}
         self._styles: dict[Face, str] = {}
-        self._gates: dict[tuple[Cell, Cell], object] = {}
-        self._active_gates: set[tuple[Cell, Cell]] = set()
+        self._n_colored = 0
+        self._gate_nodes: dict[frozenset, object] = {}
+        self._active_gates: frozenset = frozenset()
         self._build_static(set(special_faces))
         self._obs = self._make_output("obs", self.image_size)
         self._view = None
@@ -265,10 +268,20 @@ class CorridorRenderer:
         ceil = [((0, 0, WALL_HEIGHT), (0, h, WALL_HEIGHT), (w, h, WALL_HEIGHT), (w, 0, WALL_HEIGHT))]
         self._attach(self._geom_node("floor", [(floor[0], (0, 0, 1), None)]), 1, "floor")
         self._attach(self._geom_node("ceiling", [(ceil[0], (0, 0, -1), None)]), 2, "ceiling")
-        for f in sorted(special):
-            node = self._geom_node(f"face{f}", [self._face_quad(f)], textured=True)
-            self._special[f] = self._attach(node, 10 + self._face_key(f), "white")
-            self._styles[f] = "plain"
+        # Special faces: one shared vertex array; one node per style whose triangles select the
+        # faces that have that style this episode (few nodes to cull, whatever the layout).
+        faces = sorted(special)
+        self._special_index = {f: i for i, f in enumerate(faces)}
+        if faces:
+            proto = self._geom_node("special", [self._face_quad(f) for f in faces], textured=True)
+            for k, style in enumerate(FACE_STYLES):
+                node = proto if k == 0 else proto.makeCopy()
+                node.setName(f"special-{style}")
+                np_ = self._attach(node, 10 + k, "green" if style == "green" else "red" if style == "red" else "white")
+                if style.startswith("arrow"):
+                    np_.setTexture(self._textures[style], 1)
+                self._style_nodes[style] = np_
+            self._set_style_faces({"plain": faces})
 
     def _face_key(self, f: Face) -> int:
         return (f[0] * self.layout.width + f[1]) * 4 + f[2]
@@ -300,54 +313,72 @@ class CorridorRenderer:
         return {"buffer": buf, "texture": tex, "size": (h, w)}
 
     # ------------------------------------------------------------------ per episode
+    def _set_style_faces(self, by_style: dict[str, list[Face]]) -> None:
+        p3d = self._p3d
+        for style, np_ in self._style_nodes.items():
+            faces = by_style.get(style, ())
+            if not faces:
+                np_.stash()
+                continue
+            quads = np.fromiter((self._special_index[f] for f in sorted(faces)), np.uint32, len(faces))
+            idx = (quads[:, None] * 4 + _QUAD_TRIS).astype(np.uint32).ravel()
+            tris = p3d.GeomTriangles(p3d.Geom.UHStatic)
+            tris.setIndexType(p3d.Geom.NTUint32)
+            arr = tris.modifyVertices()
+            arr.uncleanSetNumRows(len(idx))
+            arr.modifyHandle().setData(idx.tobytes())
+            geom = np_.node().modifyGeom(0)
+            geom.setPrimitive(0, tris)
+            np_.unstash()
+
     def set_face_styles(self, styles: dict[Face, str]) -> None:
         """Give the listed special faces a style (see ``FACE_STYLES``); all others become plain."""
-        for f in styles:
-            if f not in self._special:
+        for f, st in styles.items():
+            if f not in self._special_index:
                 raise KeyError(f"face {f} was not declared special when the renderer was built")
-        for f, cur in self._styles.items():
-            new = styles.get(f, "plain")
-            if new == cur:
-                continue
-            if new not in FACE_STYLES:
-                raise ValueError(f"unknown face style {new!r}; expected one of {FACE_STYLES}")
-            np_ = self._special[f]
-            if new in ("green", "red"):
-                np_.setMaterial(self._materials[new], 1)
-                np_.clearTexture()
-            elif new == "plain":
-                np_.setMaterial(self._materials["white"], 1)
-                np_.clearTexture()
-            else:
-                np_.setMaterial(self._materials["white"], 1)
-                np_.setTexture(self._textures[new], 1)
-            self._styles[f] = new
+            if st not in FACE_STYLES:
+                raise ValueError(f"unknown face style {st!r}; expected one of {FACE_STYLES}")
+        new = {f: styles.get(f, "plain") for f in self._special_index}
+        if new == self._styles:
+            return
+        by_style: dict[str, list[Face]] = {}
+        for f, st in new.items():
+            by_style.setdefault(st, []).append(f)
+        self._set_style_faces(by_style)
+        self._styles = new
+        self._n_colored = len(by_style.get("green", ())) + len(by_style.get("red", ()))
 
     def set_gates(self, gates: Iterable[tuple[Cell, Cell]]) -> None:
         """Close exactly the listed edges (pairs of adjacent floor cells) with a wall."""
-        want = {self._edge(a, b) for a, b in gates}
-        for e in self._active_gates - want:
-            self._gates[e].stash()
-        for e in want - self._active_gates:
-            if e not in self._gates:
-                self._gates[e] = self._make_gate(e)
-            self._gates[e].unstash()
+        want = frozenset(self._edge(a, b) for a, b in gates)
+        if want == self._active_gates:
+            return
+        if self._active_gates:
+            self._gate_nodes[self._active_gates].stash()
+        if want:
+            node = self._gate_nodes.get(want)
+            if node is None:
+                if len(self._gate_nodes) >= 256:  # bound the cache
+                    old = next(iter(self._gate_nodes))
+                    if old != self._active_gates:
+                        self._gate_nodes.pop(old).removeNode()
+                node = self._gate_nodes[want] = self._make_gates(want)
+            node.unstash()
         self._active_gates = want
 
     @staticmethod
     def _edge(a: Cell, b: Cell) -> tuple[Cell, Cell]:
         return (a, b) if a <= b else (b, a)
 
-    def _make_gate(self, e: tuple[Cell, Cell]):  # noqa: ANN202
-        a, b = e
-        d_ab = next((d for d in range(4) if step(a, d) == b), None)
-        if d_ab is None or not (self.layout.is_open(a) and self.layout.is_open(b)):
-            raise ValueError(f"gate {e} is not an edge between adjacent floor cells")
-        seg = self.layout.face_segment(a, d_ab)
-        quads = [self._wall_quad(*seg, d_ab), self._wall_quad(*seg, (d_ab + 2) % 4)]
-        node = self._geom_node(f"gate{e}", quads)
-        key = 100000 + self._face_key((a[0], a[1], d_ab))
-        np_ = self._attach(node, key, "white")
+    def _make_gates(self, edges: frozenset):  # noqa: ANN202
+        quads = []
+        for a, b in sorted(edges):
+            d_ab = next((d for d in range(4) if step(a, d) == b), None)
+            if d_ab is None or not (self.layout.is_open(a) and self.layout.is_open(b)):
+                raise ValueError(f"gate {(a, b)} is not an edge between adjacent floor cells")
+            seg = self.layout.face_segment(a, d_ab)
+            quads += [self._wall_quad(*seg, d_ab), self._wall_quad(*seg, (d_ab + 2) % 4)]
+        np_ = self._attach(self._geom_node("gates", quads), 100, "white")
         np_.stash()
         return np_
 
@@ -357,22 +388,29 @@ class CorridorRenderer:
         self._rig.setPosHpr(x, y, CAMERA_HEIGHT, math.degrees(heading) - 90.0, 0.0, 0.0)
 
     def _read(self, out: dict) -> np.ndarray:
+        """The buffer's colour as a ``(H, W, 4)`` BGRA view, rows top-down (no copy)."""
         h, w = out["size"]
-        data = out["texture"].getRamImageAs("RGB")
-        return np.frombuffer(data, np.uint8).reshape(h, w, 3)[::-1]
+        return np.frombuffer(out["texture"].getRamImage(), np.uint8).reshape(h, w, 4)[::-1]
 
     def render(self) -> np.ndarray:
         """Render the observation: an ``(H, W, 3)`` uint8 RGB view (a fresh array)."""
         self._check_open()
         self._engine.renderFrame()
-        return np.ascontiguousarray(self._read(self._obs))
+        return np.ascontiguousarray(self._read(self._obs)[:, :, 2::-1])
 
     def render_gray(self) -> np.ndarray:
-        """Render the observation as ``(H, W, 1)`` uint8 luma (ITU-R 601, exact for gray surfaces)."""
+        """Render the observation as ``(H, W, 1)`` uint8 luma (ITU-R 601 weights, exact on gray surfaces).
+
+        While no coloured surface is shown the scene is achromatic (R = G = B everywhere) and the
+        luma is the red channel itself.
+        """
         self._check_open()
         self._engine.renderFrame()
-        rgb = self._read(self._obs).astype(np.uint32)
-        y = (rgb[..., 0] * 299 + rgb[..., 1] * 587 + rgb[..., 2] * 114 + 500) // 1000
+        bgra = self._read(self._obs)
+        if self._n_colored == 0:
+            return np.ascontiguousarray(bgra[:, :, 2:3])
+        px = bgra.astype(np.uint32)
+        y = (px[..., 2] * 299 + px[..., 1] * 587 + px[..., 0] * 114 + 500) // 1000
         return y.astype(np.uint8)[..., None]
 
     def render_view(self) -> np.ndarray:
@@ -388,7 +426,7 @@ class CorridorRenderer:
         finally:
             view_buf.setActive(False)
             obs_buf.setActive(True)
-        return np.ascontiguousarray(self._read(self._view))
+        return np.ascontiguousarray(self._read(self._view)[:, :, 2::-1])
 
     def _check_open(self) -> None:
         if self._closed:
@@ -403,8 +441,8 @@ class CorridorRenderer:
             self._engine.removeAllWindows()
         finally:
             self._root.removeNode()
-            self._special.clear()
-            self._gates.clear()
+            self._style_nodes.clear()
+            self._gate_nodes.clear()
             self._obs = self._view = None
             _LIVE.discard(self)
 

@@ -114,6 +114,9 @@ class ColorTask(PlainTask):
         super().__init__(layout)
         self.gate_depth = gate_depth
         self._reach: dict[tuple[Cell, int, frozenset[Cell]], bool] = {}
+        self._adv: dict[tuple[Cell, int, frozenset[Cell]], tuple[Cell, int]] = {}
+        self._chains: dict[tuple[Cell, int], tuple[list[Cell], Cell | None]] = {}
+        self._ends: dict[Cell, frozenset[Cell]] = {}
         rng = np.random.default_rng(0)
         for s in layout.starts:  # surface layout errors at construction
             for _ in range(4):
@@ -143,8 +146,33 @@ class ColorTask(PlainTask):
             self._reach[key] = self.layout.shortest_path(step(j, d), ends, avoid=[j]) is not None
         return self._reach[key]
 
+    def _advance(self, cell: Cell, d: int, ends: frozenset[Cell]) -> tuple[Cell, int]:
+        """Follow the corridor from ``cell`` in direction ``d`` to the next end or non-corridor cell.
+
+        Returns that cell and the direction of travel on arrival (cached).
+        """
+        key = (cell, d, ends)
+        got = self._adv.get(key)
+        if got is None:
+            lay = self.layout
+            cur = step(cell, d)
+            while cur not in ends:
+                dirs = lay.open_dirs(cur)
+                if len(dirs) != 2:
+                    break
+                d = dirs[0] if dirs[1] == opposite(d) else dirs[1]
+                cur = step(cur, d)
+            got = self._adv[key] = (cur, d)
+        return got
+
     def _chain(self, j: Cell, d: int) -> tuple[list[Cell], Cell | None]:
         """Cells of the corridor leaving ``j`` in direction ``d`` up to the next junction (returned)."""
+        key = (j, d)
+        if key not in self._chains:
+            self._chains[key] = self._walk_chain(j, d)
+        return self._chains[key]
+
+    def _walk_chain(self, j: Cell, d: int) -> tuple[list[Cell], Cell | None]:
         lay = self.layout
         cells = []
         prev, cur = j, step(j, d)
@@ -158,18 +186,19 @@ class ColorTask(PlainTask):
 
     def plan(self, start: Cell, rng: np.random.Generator, target: int | None = None) -> EpisodePlan:
         lay = self.layout
-        ends = frozenset(lay.end_cells(start))
+        ends = self._ends.get(start)
+        if ends is None:
+            ends = self._ends[start] = frozenset(lay.end_cells(start))
         plan = super().plan(start, rng)
         gates: set[Edge] = set()
         cur, d = start, lay.open_dirs(start)[0]
-        cur = step(cur, d)
+        cur, d = self._advance(cur, d, ends)
         for _ in range(4 * len(lay.open_cells)):
             if cur in ends:
                 break
             nxt = [x for x in lay.open_dirs(cur) if x != opposite(d) and _edge(cur, step(cur, x)) not in gates]
             if len(nxt) == 1:
-                d = nxt[0]
-                cur = step(cur, d)
+                cur, d = self._advance(cur, nxt[0], ends)
                 continue
             if not nxt:
                 raise LayoutError(f"layout {lay.name!r}: the route from {start} hits a dead end at {cur}")
@@ -200,8 +229,7 @@ class ColorTask(PlainTask):
             if not lay.is_open(step(sc, d)):
                 plan.face_styles[(*sc, d)] = color
             plan.junctions.append(Junction(cur, d, correct, wrong, color, cue_side, dead))
-            d = correct
-            cur = step(cur, d)
+            cur, d = self._advance(cur, correct, ends)
         else:
             raise LayoutError(f"layout {lay.name!r}: the route from {start} never reaches the end")
         plan.gates = frozenset(gates | {(b, a) for a, b in gates})
