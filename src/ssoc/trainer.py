@@ -153,7 +153,9 @@ def evaluate(
 ) -> dict[str, Any]:
     """Run ``episodes`` evaluation episodes (``explore=False``); the same seeds every time it is called.
 
-    Torch's global RNG is forked, so evaluating in the middle of training does not change the training run.
+    Episode ``ep`` is reset with seed ``seed_offset + ep`` whatever the run's seed, so every run and every
+    evaluation sees the same test episodes. Torch's global RNG is forked, so evaluating in the middle of
+    training does not change the training run.
     """
     own_env = env is None
     if own_env:
@@ -163,7 +165,7 @@ def evaluate(
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed + seed_offset)
         for ep in range(episodes):
-            obs, info = env.reset(seed=cfg.seed + seed_offset + ep)
+            obs, info = env.reset(seed=seed_offset + ep)
             agent.begin_episode(training=False)
             ret, length, done, success = 0.0, 0, False, None
             options: list[int] = []

@@ -293,6 +293,21 @@ class SSOCAgent:
     def act_info(self) -> dict[str, Any]:
         return dict(self._last)
 
+    @torch.no_grad()
+    def option_distributions(self, obs: Any) -> list:
+        """Each option's action distribution at ``obs``: (mu, sigma) of the pre-tanh Gaussian (1-D continuous
+        actions) or the action probabilities (discrete), for the policy figure and videos."""
+        obs_t = self._obs(obs)
+        out = []
+        for opt in self.options:
+            s = opt.learner._actor_features(obs_t)
+            if self.discrete:
+                out.append(opt.learner.actor(s)[0][0].cpu().numpy())
+            else:
+                mu, sigma = opt.learner.actor.distribution(s)
+                out.append((float(mu[0, 0]), float(sigma[0, 0])))
+        return out
+
     # ------------------------------------------------------------------ learning (protocol)
     def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> dict[str, float]:  # noqa: ANN001
         cfg = self.cfg
@@ -397,9 +412,7 @@ class SSOCAgent:
                 "env_steps": self.option_steps,
                 "updates": self.option_updates,
                 "final_alpha": opt.learner.alpha,
-                "train_seconds": round(
-                    time.perf_counter() - self.option_start_time + self._option_elapsed, 2
-                ),
+                "train_seconds": round(time.perf_counter() - self.option_start_time + self._option_elapsed, 2),
             }
         )
         opt.freeze()
@@ -478,9 +491,7 @@ class SSOCAgent:
         preds = []
         for s in range(0, len(y), 256):
             idx = np.arange(s, min(s + 256, len(y)))
-            preds.append(
-                torch.sigmoid(opt.beta(self._stack(obs, idx), self._beta_input_action(acts, idx, opt)))
-            )
+            preds.append(torch.sigmoid(opt.beta(self._stack(obs, idx), self._beta_input_action(acts, idx, opt))))
         p = torch.cat(preds).cpu().numpy()
         th = self.cfg.beta_threshold
         return {
@@ -544,10 +555,10 @@ class SSOCAgent:
             "options": [
                 {
                     "learner": o.learner.state_dict(),
-                    "optim": o.learner.optim_state_dict(),
+                    "optim": {} if o.frozen else o.learner.optim_state_dict(),  # frozen: no more steps
                     "beta": o.beta.state_dict(),
                     "beta_target": o.beta_target.state_dict(),
-                    "beta_opt": o.beta_opt.state_dict(),
+                    "beta_opt": {} if o.frozen else o.beta_opt.state_dict(),
                     "frozen": o.frozen,
                     "stats": json.dumps(o.stats),
                 }
@@ -567,10 +578,12 @@ class SSOCAgent:
         for o in sd["options"]:
             opt = self._make_option()
             opt.learner.load_state_dict(o["learner"])
-            opt.learner.load_optim_state_dict(o["optim"])
+            if o["optim"]:
+                opt.learner.load_optim_state_dict(o["optim"])
             opt.beta.load_state_dict(o["beta"])
             opt.beta_target.load_state_dict(o["beta_target"])
-            opt.beta_opt.load_state_dict(o["beta_opt"])
+            if o["beta_opt"]:
+                opt.beta_opt.load_state_dict(o["beta_opt"])
             opt.stats = json.loads(o["stats"])
             if o["frozen"]:
                 opt.freeze()
@@ -593,10 +606,57 @@ class SSOCAgent:
             self._rollout_env = None
 
 
-def write_option_figures(agent: SSOCAgent, cfg: RunConfig, run_dir: str | Path) -> dict[str, str]:
-    """Option summary (``options.json``) of a trained SSOC run; figures are added by ``ssoc.viz`` when the
-    environment can draw a map."""
+def write_option_figures(
+    agent: SSOCAgent, cfg: RunConfig, run_dir: str | Path, episodes: int = 5, video_steps: int = 300
+) -> dict[str, str]:
+    """Write the option visuals of a trained SSOC run into ``run_dir``:
+
+    * ``options.json``: why and when each option finished, its held-out termination accuracy;
+    * ``option_map.png``: positions of ``episodes`` evaluation episodes coloured by the acting option
+      (environments that report ``info["position"]`` and have a ``layout``: the corridor family);
+    * ``options.mp4``: an evaluation episode, the first-person view framed in the acting option's colour
+      beside each option's action distribution (the active one filled).
+    """
+    import imageio.v2 as imageio
+
+    from ssoc.envs.factory import make_env
+    from ssoc.viz import annotate_frame, option_map, policy_panel, side_by_side
+
     run_dir = Path(run_dir)
-    out = {"options.json": str(run_dir / "options.json")}
+    written = {"options": str(run_dir / "options.json")}
     (run_dir / "options.json").write_text(json.dumps(agent.history, indent=2) + "\n")
-    return out
+    env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs, render_mode="rgb_array")
+    try:
+        positions, options, frames = [], [], []
+        for ep in range(episodes):
+            obs, info = env.reset(seed=2_000_003 + ep)
+            agent.begin_episode(training=False)
+            done = False
+            while not done:
+                action = agent.act(obs, explore=False)
+                opt = agent.act_info()["option"]
+                if ep == 0 and len(frames) < video_steps:
+                    view = annotate_frame(env.render(), agent.act_info(), border=6)
+                    panel = policy_panel(agent.option_distributions(obs), opt, height=view.shape[0])
+                    frames.append(side_by_side(view, panel))
+                if "position" in info:
+                    positions.append(np.asarray(info["position"], float)[:2])
+                    options.append(opt)
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+        if frames:
+            imageio.mimsave(str(run_dir / "options.mp4"), frames, fps=cfg.video_fps, macro_block_size=1)
+            written["video"] = str(run_dir / "options.mp4")
+        base = env.unwrapped
+        if positions and hasattr(base, "layout"):
+            from ssoc.envs.corridor.topdown import draw_map
+
+            lay = base.layout
+            extent = (0.0, lay.width * lay.cell_size, 0.0, lay.height * lay.cell_size)
+            title = f"{cfg.env}: acting option over {episodes} evaluation episodes ({agent.k} options)"
+            option_map(draw_map(lay, scale=12), extent, np.array(positions), np.array(options),
+                       str(run_dir / "option_map.png"), title)  # fmt: skip
+            written["map"] = str(run_dir / "option_map.png")
+    finally:
+        env.close()
+    return written
