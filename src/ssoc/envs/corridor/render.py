@@ -13,8 +13,10 @@ upwards (a wrap-lighting trick) so that all four wall orientations receive some 
 get four clearly different shades; with flat normals the two walls facing away from a single
 directional light would both be lit by the ambient term alone and look the same.
 
-Faces that a task may decorate (colour cues, arrows) are separate nodes whose material/texture is
-switched per episode; "gates" (walls closing a branch for one episode) are stashed/unstashed.
+Faces that a task may decorate (colour cues, arrows) share one vertex array; one node per style
+(plain, green, red, each arrow) draws the faces that carry that style in the current episode, so
+the node count stays small whatever the layout. Colour cues are unlit flat colours (equally vivid
+on any wall). "Gates" (walls closing a branch for one episode) are cached nodes stashed/unstashed.
 """
 
 from __future__ import annotations
@@ -49,8 +51,8 @@ FLOOR_GRAY = 0.42
 CEILING_GRAY = 0.55
 COLORS = {
     "white": (1.0, 1.0, 1.0),
-    "green": (0.10, 0.80, 0.15),
-    "red": (0.85, 0.10, 0.10),
+    "green": (0.15, 0.85, 0.20),
+    "red": (0.90, 0.12, 0.10),
     "floor": (FLOOR_GRAY,) * 3,
     "ceiling": (CEILING_GRAY,) * 3,
 }
@@ -280,6 +282,10 @@ class CorridorRenderer:
                 np_ = self._attach(node, 10 + k, "green" if style == "green" else "red" if style == "red" else "white")
                 if style.startswith("arrow"):
                     np_.setTexture(self._textures[style], 1)
+                elif style in ("green", "red"):
+                    # cues are flat, unlit colours: equally vivid on walls of any orientation
+                    np_.setLightOff(1)
+                    np_.setColor((*COLORS[style], 1.0), 1)
                 self._style_nodes[style] = np_
             self._set_style_faces({"plain": faces})
 
