@@ -71,6 +71,18 @@ class RunConfig:
     bce_success_label: str = "zero"  # label of states in successful/truncated rollouts: zero | discounted
     t_min: int = 0  # minimum steps an option runs before switching (goal tasks: 16)
     goal_terminations: bool = False  # wrong-goal = termination, correct goal = non-termination for beta
+    # Soft Option Critic baseline (algo soc; the number of options is max_options)
+    soc_option_temperature: float = 0.1  # alpha_Omega of the policy over options softmax(Q_Omega / alpha_Omega)
+    soc_termination_margin: float = 0.01  # xi of the termination loss beta (Q_Omega - V_Omega + xi)
+    # SAC + HER + prioritized replay baseline (algo sac-her)
+    her_relabel: bool = True  # False: SAC + prioritized replay only
+    her_goal_key: str = "auto"  # observation entry holding the goal one-hot; auto: "instruction" or "goal"
+    her_info_key: str = "goal_reached"  # info entry naming the goal reached (None: no goal reached)
+    her_success_reward: float | None = None  # None: env_kwargs["goal_reward"], else +1
+    her_wrong_goal_reward: float | None = None  # None: env_kwargs["wrong_goal_reward"], else -0.5
+    her_per_alpha: float = 0.6  # priority exponent (Schaul et al. 2015)
+    her_per_beta0: float = 0.4  # importance-sampling exponent, annealed to 1 over the run
+    her_per_eps: float = 1e-6  # p_i = |td_i| + eps
     # evaluation, logging, checkpoints
     eval_every: int = 10_000
     eval_episodes: int = 5

@@ -62,6 +62,17 @@ PRESETS: dict[str, dict[str, Any]] = {
         "goal_terminations": True,
         "steps": 300_000,
     },
+    # Baselines. Soft Option Critic on the corridor, Table I, as many options as the SSOC run it is compared with.
+    "corridor-soc": {**_CORRIDOR, "algo": "soc", "max_options": 3, "steps": 300_000},
+    "corridor-4-soc": {**_CORRIDOR, "algo": "soc", "max_options": 4, "steps": 400_000},
+    # SAC + HER + prioritized replay on the instruction task: Table I except K = 20.
+    "corridor-instruction-her": {
+        **_CORRIDOR,
+        "env": "ssoc/CorridorInstruction-v0",
+        "algo": "sac-her",
+        "frame_stack": 20,
+        "steps": 300_000,
+    },
     # A few-minute SSOC run on the plain corridor for `make demo`: same networks, small budgets.
     "demo": {
         **_CORRIDOR,

@@ -12,7 +12,7 @@ if TYPE_CHECKING:
     from ssoc.agents.base import Agent
     from ssoc.config import RunConfig
 
-ALGOS = ("sac", "sac-discrete", "ssoc")
+ALGOS = ("sac", "sac-discrete", "ssoc", "soc", "sac-her")
 
 
 def make_agent(cfg: RunConfig, observation_space: gym.Space, action_space: gym.Space) -> Agent:
@@ -41,4 +41,12 @@ def make_agent(cfg: RunConfig, observation_space: gym.Space, action_space: gym.S
         from ssoc.agents.ssoc import SSOCAgent
 
         return SSOCAgent(observation_space, action_space, cfg)
+    if cfg.algo == "soc":
+        from ssoc.agents.soc import SOCAgent
+
+        return SOCAgent(observation_space, action_space, cfg)
+    if cfg.algo == "sac-her":
+        from ssoc.agents.her import HERAgent
+
+        return HERAgent(observation_space, action_space, cfg)
     raise UserError(f"unknown algorithm {cfg.algo!r}; known: {', '.join(ALGOS)}")

@@ -1,0 +1,194 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from conftest import tiny_config
+from ssoc.agents.her import GoalSpec, HERAgent, Step, goal_spec_from_config, relabel_episode
+from ssoc.errors import UserError
+from ssoc.trainer import Trainer, evaluate
+
+
+class GoalLine(gym.Env):
+    """x moves by 0.3*a from 0; x <= -1 reaches goal 0, x >= 1 goal 1 (+1 if it is the goal in the
+    observation, -0.5 otherwise; both end the episode). Dict(obs=(x, t/H), goal=one-hot(2)), like the arrows
+    corridor. Truncated after ``horizon`` steps."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, horizon: int = 20) -> None:
+        self.observation_space = gym.spaces.Dict(
+            {"obs": gym.spaces.Box(-2, 2, (2,), np.float32), "goal": gym.spaces.Box(0, 1, (2,), np.float32)}
+        )
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.horizon = horizon
+
+    def _obs(self) -> dict:
+        return {
+            "obs": np.array([self.x, self.t / self.horizon], np.float32),
+            "goal": np.eye(2, dtype=np.float32)[self.g],
+        }
+
+    def reset(self, *, seed=None, options=None):  # noqa: ANN001
+        super().reset(seed=seed)
+        self.x, self.t, self.g = 0.0, 0, int(self.np_random.integers(2))
+        return self._obs(), {"goal_reached": None}
+
+    def step(self, action):  # noqa: ANN001
+        self.t += 1
+        self.x += 0.3 * float(np.clip(action[0], -1, 1))
+        reached = 0 if self.x <= -1 else (1 if self.x >= 1 else None)
+        reward = 0.0 if reached is None else (1.0 if reached == self.g else -0.5)
+        info = {"goal_reached": reached, "success": reached == self.g}
+        done = reached is not None
+        return self._obs(), reward, done, self.t >= self.horizon and not done, info
+
+
+if "ssoc-test/GoalLine-v0" not in gym.registry:
+    gym.register("ssoc-test/GoalLine-v0", entry_point=GoalLine)
+
+SPEC3 = GoalSpec(key="instruction", n_goals=3)
+
+
+def obs(x: float, instruction: int) -> dict:
+    return {
+        "image": np.full((2, 4, 4, 1), int(10 * x), np.uint8),
+        "instruction": np.eye(3, dtype=np.float32)[instruction],
+    }
+
+
+def scripted(instruction: int, end: int | None, end_reward: float, truncated: bool = False) -> list[Step]:
+    """Three steps with instruction ``instruction``; the last one reaches goal ``end`` (None: no goal)."""
+    xs = [0.0, 0.1, 0.2, 0.3]
+    return [
+        Step(obs(xs[t], instruction), np.array([0.1 * t], np.float32), end_reward if t == 2 else 0.0,
+             obs(xs[t + 1], instruction), t == 2 and not truncated, t == 2 and truncated, end if t == 2 else None)
+        for t in range(3)
+    ]  # fmt: skip
+
+
+def test_relabel_wrong_goal_episode():
+    episode = scripted(instruction=0, end=2, end_reward=-0.5)  # told "left", reached "right"
+    relabelled = relabel_episode(episode, SPEC3)
+    assert len(relabelled) == 3
+    assert [st.reward for st in relabelled] == [0.0, 0.0, 1.0]  # the final transition becomes a success
+    assert [st.terminated for st in relabelled] == [False, False, True]
+    assert [st.truncated for st in relabelled] == [False, False, False]
+    for new, old in zip(relabelled, episode, strict=True):
+        np.testing.assert_array_equal(new.obs["instruction"], [0, 0, 1])
+        np.testing.assert_array_equal(new.next_obs["instruction"], [0, 0, 1])
+        assert new.obs["image"] is old.obs["image"] and new.action is old.action  # only the goal changes
+        np.testing.assert_array_equal(old.obs["instruction"], [1, 0, 0])  # the original is untouched
+    assert [st.reward for st in episode] == [0.0, 0.0, -0.5]
+
+
+@pytest.mark.parametrize(
+    "episode",
+    [
+        scripted(instruction=1, end=1, end_reward=1.0),  # success: a copy would be a duplicate
+        scripted(instruction=1, end=None, end_reward=-1.0),  # collision: no goal reached
+        scripted(instruction=1, end=None, end_reward=0.0, truncated=True),  # time limit
+    ],
+)
+def test_no_relabel_without_another_goal(episode):
+    assert relabel_episode(episode, SPEC3) == []
+
+
+def test_goal_spec_rewards_and_custom_reward_fn():
+    assert SPEC3.reward(-1.0, None, 2) == -1.0  # a collision does not depend on the goal
+    assert SPEC3.reward(0.0, 2, 2) == 1.0 and SPEC3.reward(1.0, 1, 2) == -0.5
+    spec = GoalSpec(key="goal", n_goals=2, reward_fn=lambda r, achieved, g: 10.0 * (achieved == g))
+    episode = [Step({"goal": np.eye(2)[0]}, 0.0, -0.5, {"goal": np.eye(2)[0]}, True, False, 1)]
+    (st,) = relabel_episode(episode, spec)
+    assert st.reward == 10.0
+    np.testing.assert_array_equal(st.obs["goal"], [0, 1])
+
+
+def test_goal_spec_from_config():
+    space = GoalLine().observation_space
+    spec = goal_spec_from_config(tiny_config(env_kwargs={"goal_reward": 2.0}), space)
+    assert (spec.key, spec.n_goals, spec.success_reward, spec.wrong_goal_reward) == ("goal", 2, 2.0, -0.5)
+    spec = goal_spec_from_config(tiny_config(her_wrong_goal_reward=-0.25), space)
+    assert (spec.success_reward, spec.wrong_goal_reward) == (1.0, -0.25)
+    with pytest.raises(UserError, match="goal entry"):
+        goal_spec_from_config(tiny_config(her_goal_key="instruction"), space)
+    with pytest.raises(UserError, match="Dict observation"):
+        goal_spec_from_config(tiny_config(), gym.spaces.Box(-1, 1, (2,)))
+
+
+def her_agent(**kw) -> HERAgent:
+    cfg = tiny_config(env="ssoc-test/GoalLine-v0", algo="sac-her", **kw)
+    env = GoalLine()
+    return HERAgent(env.observation_space, env.action_space, cfg)
+
+
+def run_episode(agent: HERAgent, goal: int, push: float) -> None:
+    env = GoalLine()
+    env.reset(seed=0)
+    env.g = goal
+    o = env._obs()
+    agent.begin_episode(training=True)
+    done = False
+    while not done:
+        a = np.array([push], np.float32)
+        nxt, r, term, trunc, info = env.step(a)
+        agent.observe(o, a, r, nxt, term, trunc, info)
+        o, done = nxt, term or trunc
+
+
+def test_agent_stages_episodes_and_commits_relabelled_copies():
+    agent = her_agent(learning_starts=10_000)
+    run_episode(agent, goal=0, push=1.0)  # 4 steps to x = 1.2: goal 1, the wrong one
+    assert len(agent.buffer) == 8 and agent.episode_info()["her_relabelled"] == 1.0
+    b = agent.buffer.sample(8)  # equal priorities, stratified: every transition once
+    pairs = {
+        (int(np.argmax(g)), float(r), bool(d)) for g, r, d in zip(b.obs["goal"], b.reward, b.terminated, strict=True)
+    }
+    assert pairs == {(0, 0.0, False), (0, -0.5, True), (1, 0.0, False), (1, 1.0, True)}
+    run_episode(agent, goal=1, push=1.0)  # success: stored once
+    assert len(agent.buffer) == 12 and agent.episode_info()["her_relabelled_fraction"] == 0.5
+    agent.begin_episode(training=True)
+    o = GoalLine().reset(seed=0)[0]
+    agent.observe(o, np.zeros(1, np.float32), 0.0, o, False, False, {"goal_reached": None})
+    assert len(agent.buffer) == 12  # staged, not sampleable until the episode ends
+
+
+def test_no_relabel_flag():
+    agent = her_agent(learning_starts=10_000, her_relabel=False)
+    run_episode(agent, goal=0, push=1.0)
+    assert len(agent.buffer) == 4
+
+
+def test_prioritized_replay_is_wired():
+    torch.manual_seed(0)
+    agent = her_agent(learning_starts=8, steps=1000, batch_size=8)
+    assert agent.buffer.per is not None and agent.buffer.per.beta_steps == 992  # one sample per step after warm-up
+    seen = []
+    update = agent.learner.update
+    agent.learner.update = lambda batch, **kw: seen.append(batch["weights"].clone()) or update(batch, **kw)
+    for goal, push in [(0, 1.0), (1, -1.0), (0, -1.0), (1, 1.0)]:
+        run_episode(agent, goal, push)
+    assert len(seen) == agent.learner.updates > 0
+    p = agent.buffer.priorities()[: len(agent.buffer)]
+    assert len(np.unique(p)) > 2  # |TD error| + eps replaced the initial max priority
+    assert agent.buffer.beta > 0.4  # annealed towards 1
+    assert (seen[-1] < 1.0).any() and (seen[-1] > 0).all()  # importance weights reach the critic loss
+
+
+def test_her_train_eval_resume_round_trip(tmp_path):
+    cfg = tiny_config(env="ssoc-test/GoalLine-v0", algo="sac-her", steps=300, learning_starts=50, checkpoint_every=50)
+    full = Trainer(cfg, tmp_path / "full", progress=False)
+    full.train()
+    full.close()
+    assert full.agent.relabelled_episodes > 0
+    assert evaluate(full.agent, cfg, 2)["episodes"] == 2
+    cut = Trainer(cfg, tmp_path / "cut", progress=False)
+    cut.train(stop_after=170)
+    cut.close()
+    resumed = Trainer(cfg, tmp_path / "cut", resume=True, progress=False)
+    resumed.train()
+    resumed.close()
+    a, b = full.agent.learner.state_dict(), resumed.agent.learner.state_dict()
+    for k in a:
+        assert torch.equal(a[k], b[k]), k
+    np.testing.assert_array_equal(full.agent.buffer.priorities(), resumed.agent.buffer.priorities())
