@@ -25,4 +25,6 @@ for _id, _entry in CORRIDOR_IDS.items():
     if _id not in registry:
         register(id=_id, entry_point=_entry, max_episode_steps=MAX_EPISODE_STEPS)
 
+from ssoc.envs import external as external  # noqa: E402,F401  (River Raid, Duckietown: optional extras)
+
 __all__ = ["CORRIDOR_IDS", "MAX_EPISODE_STEPS"]

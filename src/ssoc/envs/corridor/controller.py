@@ -21,7 +21,7 @@ import math
 import gymnasium as gym
 import numpy as np
 
-from ssoc.envs.corridor.layout import Cell, step
+from ssoc.envs.corridor.layout import Cell
 
 __all__ = ["CenterlineController", "centerline"]
 

@@ -376,7 +376,9 @@ class CorridorEnv(gym.Env):
         """Top-down map of the current episode (walls, goals, cues, gates, trajectory, vehicle) as RGB uint8."""
         traj = np.asarray(self._traj) if (trajectory and self._traj) else None
         pose = self._pose if (vehicle and self.plan is not None) else None
-        return draw_map(self.layout, scale=scale, plan=self.plan, trajectory=traj, pose=pose, radius=self.vehicle.radius)
+        return draw_map(
+            self.layout, scale=scale, plan=self.plan, trajectory=traj, pose=pose, radius=self.vehicle.radius
+        )
 
     @property
     def pose(self) -> tuple[float, float, float]:

@@ -43,7 +43,10 @@ def _decision_steps(env: gym.Env, path: list) -> list[int]:
         if len(lay.open_dirs(cell)) >= 3:
             return [i]
     for i in range(1, len(path) - 1):
-        if (path[i][0] - path[i - 1][0], path[i][1] - path[i - 1][1]) != (path[i + 1][0] - path[i][0], path[i + 1][1] - path[i][1]):
+        if (path[i][0] - path[i - 1][0], path[i][1] - path[i - 1][1]) != (
+            path[i + 1][0] - path[i][0],
+            path[i + 1][1] - path[i][1],
+        ):
             return [i]
     return [len(path) // 3]
 

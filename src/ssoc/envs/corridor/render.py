@@ -92,8 +92,8 @@ def _arrow_image(size: int = 64) -> np.ndarray:
     v, u = np.mgrid[0:size, 0:size]
     x = (u + 0.5) / size
     y = (v + 0.5) / size - 0.5
-    shaft = (x >= 0.12) & (x <= 0.58) & (np.abs(y) <= 0.09)
-    head = (x >= 0.52) & (x <= 0.88) & (np.abs(y) <= 0.26 * (0.88 - x) / 0.36)
+    shaft = (x >= 0.08) & (x <= 0.55) & (np.abs(y) <= 0.13)
+    head = (x >= 0.50) & (x <= 0.92) & (np.abs(y) <= 0.36 * (0.92 - x) / 0.42)
     img = np.full((size, size), 255, np.uint8)
     img[shaft | head] = 25
     return img

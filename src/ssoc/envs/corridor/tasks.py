@@ -250,7 +250,9 @@ class InstructionTask(PlainTask):
             for g, cells in layout.goals.items():
                 others = [c for h, cs in layout.goals.items() if h != g for c in cs]
                 if layout.shortest_path(s, cells, avoid=others) is None:
-                    raise LayoutError(f"layout {layout.name!r}: goal {g} cannot be reached from {s} avoiding other goals")
+                    raise LayoutError(
+                        f"layout {layout.name!r}: goal {g} cannot be reached from {s} avoiding other goals"
+                    )
 
     def plan(self, start: Cell, rng: np.random.Generator, target: int | None = None) -> EpisodePlan:
         lay = self.layout

@@ -64,8 +64,12 @@ class _Canvas:
         s = np.concatenate(samples)
         h, w = self.img.shape[:2]
         rad = max(0.5, width / 2)
-        off = [(dr, dc) for dr in range(-int(rad), int(rad) + 1) for dc in range(-int(rad), int(rad) + 1)
-               if dr * dr + dc * dc <= rad * rad + 1e-9]
+        off = [
+            (dr, dc)
+            for dr in range(-int(rad), int(rad) + 1)
+            for dc in range(-int(rad), int(rad) + 1)
+            if dr * dr + dc * dc <= rad * rad + 1e-9
+        ]
         base_r = np.floor(s[:, 0]).astype(int)
         base_c = np.floor(s[:, 1]).astype(int)
         for dr, dc in off:
