@@ -396,7 +396,7 @@ class SOCAgent:
             self._new_stats()
 
     def _draw_option(self, feats: dict[str, torch.Tensor], greedy: bool) -> int:
-        probs = self.learner.option_probs(feats, greedy=greedy)
+        probs = self.learner.option_probs(feats, greedy=greedy).cpu()  # CPU generator whatever the device
         return int(torch.multinomial(probs, 1)[0, 0])
 
     @torch.no_grad()
