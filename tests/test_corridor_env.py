@@ -237,3 +237,14 @@ def test_vector_envs(vector_cls):
         obs, r, term, trunc, info = venv.step(np.zeros((2, 1), np.float32))
     assert r.shape == (2,)
     venv.close()
+
+
+def test_random_layout_cache_does_not_change_observations():
+    kw = dict(layout="random", layout_seeds=[4, 5, 6])
+    cached = gym.make("ssoc/CorridorColor-v0", **kw)
+    uncached = gym.make("ssoc/CorridorColor-v0", layout_cache=0, **kw)
+    a, b = _rollout(cached, seed=2, resets=6), _rollout(uncached, seed=2, resets=6)
+    assert len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert len(cached.unwrapped._bundles) >= 1 and not uncached.unwrapped._bundles
+    cached.close()
+    uncached.close()

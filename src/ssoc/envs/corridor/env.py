@@ -16,6 +16,7 @@ See ``docs/corridor.md`` for the full description.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
@@ -61,6 +62,8 @@ class CorridorEnv(gym.Env):
             reset; a sequence draws one of its seeds (e.g. train on ``range(100)``, test on
             ``range(1000, 1100)``).
         layout_kwargs: extra arguments of :func:`generate_layout` (``size``, ``length``).
+        layout_cache: with ``layout="random"``, how many recently used layouts keep their built
+            scene and collision index (a reset to one of them costs no rebuild).
         collision_reward, goal_reward, wrong_goal_reward: the reward values.
     """
 
@@ -84,6 +87,7 @@ class CorridorEnv(gym.Env):
         start: str | int = "random",
         layout_seeds: Sequence[int] | None = None,
         layout_kwargs: dict[str, Any] | None = None,
+        layout_cache: int = 16,
         collision_reward: float = -1.0,
         goal_reward: float | None = None,
         wrong_goal_reward: float = -0.5,
@@ -123,6 +127,11 @@ class CorridorEnv(gym.Env):
         self.layout: Layout
         self.task: PlainTask
         self._renderer: CorridorRenderer | None = None
+        self._current: tuple[int | None, tuple] | None = None
+        self._bundles: OrderedDict[int, tuple] = OrderedDict()
+        if not (isinstance(layout_cache, int) and layout_cache >= 0):
+            raise ValueError(f"layout_cache must be a non-negative integer, got {layout_cache!r}")
+        self._layout_cache = layout_cache
         self._closed = False
         if self._random:
             first = layout_seeds[0] if layout_seeds else 0
@@ -159,25 +168,40 @@ class CorridorEnv(gym.Env):
         return (h, w)
 
     def _load(self, layout: Layout, seed: int | None) -> None:
-        """Switch to ``layout``: task analysis, collision index and a new renderer."""
-        task = TASKS[self.task_name](layout)
-        if self.vector_key is not None and hasattr(self, "n_goals") and task.n_goals != self.n_goals:
-            raise LayoutError(f"layout {layout.name!r} has {task.n_goals} goals, the observation space {self.n_goals}")
-        if isinstance(self._start_opt, int | np.integer) and not 0 <= self._start_opt < len(layout.starts):
-            raise ValueError(f"start={self._start_opt} but layout {layout.name!r} has {len(layout.starts)} start cells")
-        if self.vehicle.radius >= layout.cell_size / 2:
-            raise ValueError("vehicle radius must be below half the corridor width")
-        walls = WallIndex(layout)
-        renderer = CorridorRenderer(
-            layout, self.image_size, self.render_size, self.fov_deg, special_faces=task.special_faces()
-        )
-        if self._renderer is not None:
-            self._renderer.close()
-        self.layout, self.task, self._walls, self._renderer, self.layout_seed = layout, task, walls, renderer, seed
+        """Switch to ``layout``: task analysis, collision index and renderer (cached per layout seed)."""
+        bundle = self._bundles.pop(seed, None) if seed is not None else None
+        if bundle is None:
+            task = TASKS[self.task_name](layout)
+            if self.vector_key is not None and hasattr(self, "n_goals") and task.n_goals != self.n_goals:
+                raise LayoutError(
+                    f"layout {layout.name!r} has {task.n_goals} goals, the observation space {self.n_goals}"
+                )
+            if isinstance(self._start_opt, int | np.integer) and not 0 <= self._start_opt < len(layout.starts):
+                raise ValueError(
+                    f"start={self._start_opt} but layout {layout.name!r} has {len(layout.starts)} start cells"
+                )
+            if self.vehicle.radius >= layout.cell_size / 2:
+                raise ValueError("vehicle radius must be below half the corridor width")
+            walls = WallIndex(layout)
+            renderer = CorridorRenderer(
+                layout, self.image_size, self.render_size, self.fov_deg, special_faces=task.special_faces()
+            )
+            bundle = (layout, task, walls, renderer, {})
+        if self._renderer is not None and self._current is not None:
+            cur_seed, cur = self._current
+            if cur_seed is not None and self._layout_cache > 0:
+                self._bundles[cur_seed] = cur
+                while len(self._bundles) > self._layout_cache:
+                    _, old = self._bundles.popitem(last=False)
+                    old[3].close()
+            else:
+                self._renderer.close()
+        self.layout, self.task, self._walls, self._renderer, self._gate_cache = bundle
+        self.layout_seed = seed
+        self._current = (seed, bundle)
         # A move shorter than this stays inside the 3x3 block of cells around its start.
         self._local_ok = self.vehicle.step_length + self.vehicle.radius < layout.cell_size
         self._n_sub = self.vehicle.n_substeps
-        self._gate_cache: dict[frozenset, tuple[np.ndarray, tuple, dict[Cell, tuple]]] = {}
 
     # ------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
@@ -195,7 +219,11 @@ class CorridorEnv(gym.Env):
             else:
                 lseed = self._layout_seeds[int(self.np_random.integers(len(self._layout_seeds)))]
             if lseed != self.layout_seed:
-                self._load(generate_layout(lseed, self.task_name, **self._layout_kwargs), lseed)
+                cached = self._bundles.get(lseed)
+                layout = (
+                    cached[0] if cached is not None else generate_layout(lseed, self.task_name, **self._layout_kwargs)
+                )
+                self._load(layout, lseed)
         lay = self.layout
         start_opt = options.pop("start", self._start_opt)
         if start_opt == "random":
@@ -394,6 +422,9 @@ class CorridorEnv(gym.Env):
         if self._closed:
             return
         self._closed = True
+        for b in self._bundles.values():
+            b[3].close()
+        self._bundles.clear()
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
