@@ -23,17 +23,13 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=float, help="environment steps (e.g. 2e4)")
     p.add_argument("--device", help="cpu | cuda | cuda:N (default cpu)")
     p.add_argument("--out", type=Path, help="run directory to create (default runs/<preset>-<algo>-s<seed>)")
-    p.add_argument(
-        "--set", action="append", default=[], metavar="FIELD=VALUE", help="override any config field"
-    )
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override any config field")
     p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue the run in RUN_DIR exactly")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _add_eval(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "eval", help="evaluate a trained run", description="Evaluate the policy of a run directory."
-    )
+    p = sub.add_parser("eval", help="evaluate a trained run", description="Evaluate the policy of a run directory.")
     p.add_argument("run_dir", type=Path)
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--video", type=Path, help="write a video (.mp4 or .gif) of the first episode")
@@ -60,10 +56,125 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("presets", help="list presets and their values", description="List the presets.")
     p.add_argument("name", nargs="?", help="show one preset in full (all fields)")
     p.add_argument("--fields", action="store_true", help="list every config field and its default")
-    sub.add_parser(
-        "envs", help="list the registered ssoc environment ids", description="List environment ids."
-    )
+    sub.add_parser("envs", help="list the registered ssoc environment ids", description="List environment ids.")
+    _add_experiment_commands(sub)
     return parser
+
+
+def _add_backend_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seeds", type=int, help="number of seeds (0..N-1)")
+    p.add_argument("--steps", type=float, help="environment steps per run")
+    p.add_argument("--jobs", type=int, default=1, help="runs in parallel (local backend; 1 torch thread each)")
+    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--address", help="Ray cluster address (ray backend; default: start a local instance)")
+    p.add_argument("--gpus-per-run", type=float, default=0.0, help="GPU share per run (ray backend)")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override a field in every run")
+    p.add_argument("--dry-run", action="store_true", help="list the runs and their state, train nothing")
+
+
+def _add_experiment_commands(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="train every (algorithm, seed) pair; resumable",
+        description="Multi-seed sweep: OUT/<algo>/seed<N> per run; finished runs are skipped, interrupted ones "
+        "resume; a summary table is written at the end.",
+    )
+    p.add_argument("--env", required=True, help="environment id")
+    p.add_argument("--algos", required=True, help="comma-separated algorithms, e.g. ssoc,sac,soc")
+    p.add_argument("--preset", help="preset for every algorithm (default: the env's own)")
+    p.add_argument("--out", type=Path, required=True)
+    _add_backend_args(p)
+    p = sub.add_parser(
+        "plot",
+        help="learning curves: mean over seeds, band +- std/2",
+        description="Plot a metric of runs over environment steps (mean over seeds, band +- std/2), with a CSV "
+        "of the plotted numbers beside the PNG.",
+    )
+    p.add_argument("runs", nargs="+", type=Path, help="run directories or folders holding them")
+    p.add_argument("--metric", default="episode_length", help="episode_length | episode_return | success | eval_*")
+    p.add_argument("--out", type=Path, default=Path("curves.png"))
+    p.add_argument("--window", type=int, default=20, help="trailing mean over this many episodes")
+    p.add_argument("--label-by", choices=["algo", "dir"], default="algo", help="curve label: algorithm or folder")
+    p = sub.add_parser(
+        "reproduce",
+        help="run one of the paper's experiments",
+        description="Run a named experiment of the paper (see --list): its sweep, figure and summary table.",
+    )
+    p.add_argument("name", nargs="?", help="experiment name")
+    p.add_argument("--list", action="store_true", help="list the experiments")
+    p.add_argument("--out", type=Path, default=Path("runs/reproduce"))
+    _add_backend_args(p)
+
+
+def _backend_overrides(args: argparse.Namespace) -> dict:
+    from ssoc.config import parse_set_args
+
+    ov: dict = parse_set_args(args.set)
+    if args.steps is not None:
+        ov["steps"] = int(args.steps)
+    return ov
+
+
+def _run_sweep(specs: list, args: argparse.Namespace, out: Path) -> list:
+    from ssoc.experiments.sweep import execute, format_table, run_state, summarize
+
+    for s in specs:
+        print(f"{s.label:>18s} seed {s.seed}: {run_state(s.run_dir):8s} {s.run_dir}")
+    if args.dry_run:
+        return []
+    if args.jobs < 1:
+        raise UserError("--jobs must be >= 1")
+    execute(specs, args.backend, args.jobs, args.address, args.gpus_per_run)
+    rows = summarize(specs, out)
+    print(format_table(rows))
+    return rows
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from ssoc.experiments.sweep import Arm, plan_sweep
+    from ssoc.presets import DEFAULT_PRESET_FOR_ENV
+
+    algos = [a.strip() for a in args.algos.split(",") if a.strip()]
+    if not algos:
+        raise UserError("--algos needs at least one algorithm")
+    preset = args.preset or DEFAULT_PRESET_FOR_ENV.get(args.env)
+    arms = [Arm(a, a, preset, {"env": args.env}) for a in algos]
+    specs = plan_sweep(arms, list(range(args.seeds or 5)), args.out, _backend_overrides(args))
+    _run_sweep(specs, args, args.out)
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from ssoc.experiments.plot import plot_runs
+
+    res = plot_runs(args.runs, args.metric, args.out, args.window, args.label_by)
+    for label, d in res.items():
+        print(f"{label}: final {args.metric} {d['mean'][-1]:.4g} (band {d['lower'][-1]:.4g}..{d['upper'][-1]:.4g})")
+    print(f"wrote {args.out} and {args.out.with_suffix('.csv')}")
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from ssoc.experiments.plot import plot_runs
+    from ssoc.experiments.reproduce import EXPERIMENTS, get_experiment
+    from ssoc.experiments.sweep import plan_sweep
+
+    if args.list or not args.name:
+        for e in EXPERIMENTS.values():
+            arms = ", ".join(f"{a.label}[{a.preset}]" for a in e.arms)
+            print(f"{e.name:22s} {e.figure:26s} {e.seeds} seeds x {e.steps} steps: {arms}")
+            print(f"{'':22s} claim: {e.claim}")
+        return 0
+    exp = get_experiment(args.name)
+    out = args.out / exp.name
+    ov = {"steps": exp.steps, **_backend_overrides(args)}
+    specs = plan_sweep(list(exp.arms), list(range(args.seeds or exp.seeds)), out, ov)
+    _run_sweep(specs, args, out)
+    if not args.dry_run:
+        for metric in (exp.metric, *exp.extra_metrics):
+            plot_runs([out], metric, out / f"{metric}.png", label_by="dir", title=f"{exp.name}: {exp.claim}")
+        print(f"figures and summary in {out}")
+    return 0
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -102,8 +213,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         ev = summary["final_eval"]
         print(
             f"final eval: return {ev['return_mean']:.3f} +- {ev['return_std']:.3f}, "
-            f"length {ev['length_mean']:.1f}"
-            + (f", success {ev['success_rate']:.2f}" if "success_rate" in ev else "")
+            f"length {ev['length_mean']:.1f}" + (f", success {ev['success_rate']:.2f}" if "success_rate" in ev else "")
         )
     return 0
 
@@ -182,7 +292,16 @@ def cmd_envs(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"train": cmd_train, "eval": cmd_eval, "demo": cmd_demo, "presets": cmd_presets, "envs": cmd_envs}
+COMMANDS = {
+    "train": cmd_train,
+    "eval": cmd_eval,
+    "demo": cmd_demo,
+    "presets": cmd_presets,
+    "envs": cmd_envs,
+    "sweep": cmd_sweep,
+    "plot": cmd_plot,
+    "reproduce": cmd_reproduce,
+}
 
 
 def main(argv: list[str] | None = None) -> int:

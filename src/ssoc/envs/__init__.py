@@ -27,4 +27,7 @@ for _id, _entry in CORRIDOR_IDS.items():
 
 from ssoc.envs import external as external  # noqa: E402,F401  (River Raid, Duckietown: optional extras)
 
+if "ssoc/Drift-v0" not in registry:  # a tiny vector env for quick checks of option learners
+    register(id="ssoc/Drift-v0", entry_point="ssoc.envs.toy:DriftEnv")
+
 __all__ = ["CORRIDOR_IDS", "MAX_EPISODE_STEPS"]

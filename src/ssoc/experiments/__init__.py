@@ -1,0 +1,1 @@
+"""Experiment tooling on top of the trainer: multi-seed sweeps, paper-style plots, the paper's experiments."""

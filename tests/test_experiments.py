@@ -1,0 +1,99 @@
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from ssoc.experiments.plot import mean_and_band, on_grid, plot_runs, trailing_mean
+from ssoc.experiments.reproduce import EXPERIMENTS
+from ssoc.experiments.sweep import Arm, execute, plan_sweep, run_state, summarize
+
+TINY = {
+    "env": "ssoc/Drift-v0",
+    "frame_stack": 0,
+    "steps": 120,
+    "batch_size": 8,
+    "buffer_size": 300,
+    "learning_starts": 30,
+    "hidden": [16],
+    "mlp_hidden": [16],
+    "action_embed": 8,
+    "eval_every": 0,
+    "eval_episodes": 1,
+    "checkpoint_every": 40,
+    "log_every": 40,
+}
+
+
+def arms():
+    return [Arm("sac", "sac", None, TINY), Arm("sac-small-lr", "sac", None, {**TINY, "lr": 1e-4})]
+
+
+def test_band_is_half_std_against_hand_example():
+    curves = np.array([[1.0, 2.0, np.nan], [3.0, 6.0, 5.0]])
+    mean, lo, hi, n = mean_and_band(curves)
+    np.testing.assert_allclose(mean, [2.0, 4.0, 5.0])
+    np.testing.assert_allclose(hi - mean, [0.5, 1.0, 0.0])  # std of (1, 3) = 1, of (2, 6) = 2, of (5,) = 0
+    np.testing.assert_allclose(mean - lo, [0.5, 1.0, 0.0])
+    np.testing.assert_array_equal(n, [2, 2, 1])
+
+
+def test_smoothing_and_grid():
+    np.testing.assert_allclose(trailing_mean(np.array([1.0, 2, 3, 4]), 2), [1, 1.5, 2.5, 3.5])
+    out = on_grid(np.array([10.0, 20.0]), np.array([1.0, 2.0]), np.array([5.0, 10.0, 15.0, 25.0]))
+    np.testing.assert_allclose(out, [np.nan, 1.0, 1.0, 2.0])
+
+
+def test_sweep_schedules_skips_and_resumes(tmp_path):
+    specs = plan_sweep(arms(), [0, 1], tmp_path)
+    assert [(s.label, s.seed) for s in specs] == [("sac", 0), ("sac", 1), ("sac-small-lr", 0), ("sac-small-lr", 1)]
+    assert all(run_state(s.run_dir) == "new" for s in specs)
+    first = execute(specs[:1], "local", jobs=1)
+    assert first[0]["state"] == "trained" and run_state(specs[0].run_dir) == "done"
+    # an interrupted run: a checkpoint without summary.json
+    from ssoc.presets import build_config
+    from ssoc.trainer import Trainer
+
+    cfg = build_config(None, {**TINY, "algo": "sac", "seed": 1})
+    t = Trainer(cfg, specs[1].run_dir, progress=False)
+    t.train(stop_after=90)
+    t.close()
+    assert run_state(specs[1].run_dir) == "partial"
+    results = execute(specs, "local", jobs=2)
+    assert [r["state"] for r in results] == ["skipped", "resumed", "trained", "trained"]
+    assert all(r["steps"] == 120 for r in results)
+    rows = summarize(specs, tmp_path)
+    assert {r["arm"] for r in rows} == {"sac", "sac-small-lr"} and all(r["seeds"] == 2 for r in rows)
+    assert (tmp_path / "summary.md").read_text().startswith("| arm |")
+    # plots over the sweep: one curve per arm, CSV beside the PNG
+    res = plot_runs([tmp_path], "episode_length", tmp_path / "len.png", window=3, label_by="dir", points=20)
+    assert set(res) == {"sac", "sac-small-lr"}
+    assert (tmp_path / "len.png").stat().st_size > 1000
+    rows = list(csv.DictReader((tmp_path / "len.csv").open()))
+    assert len(rows) == 40 and {"label", "step", "mean", "lower", "upper", "seeds"} <= rows[0].keys()
+
+
+def test_plan_rejects_bad_input_before_writing(tmp_path):
+    with pytest.raises(ValueError, match="unknown config field"):
+        plan_sweep([Arm("x", "sac", None, {"nope": 1})], [0], tmp_path / "out")
+    with pytest.raises(ValueError, match="unique"):
+        plan_sweep([Arm("a", "sac"), Arm("a", "ssoc")], [0], tmp_path / "out")
+    assert not (tmp_path / "out").exists()
+
+
+def test_every_paper_experiment_is_defined():
+    assert set(EXPERIMENTS) == {
+        "corridor-3", "corridor-4", "corridor-color-3", "duckietown-2", "riverraid-2", "riverraid-3",
+        "corridor-arrows", "corridor-instruction", "duckietown-arrows", "ablation-corridor-4", "ablation-duckietown",
+    }  # fmt: skip
+    for e in EXPERIMENTS.values():
+        assert len(e.arms) >= 2 and e.seeds == 5 and e.steps > 0
+
+
+def test_ray_backend_round_trip(tmp_path):
+    pytest.importorskip("ray")
+    specs = plan_sweep([Arm("sac", "sac", None, {**TINY, "steps": 60, "learning_starts": 20})], [0, 1], tmp_path)
+    results = execute(specs, "ray", gpus_per_run=0)
+    assert [r["state"] for r in results] == ["trained", "trained"]
+    for s in specs:
+        assert json.loads((s.run_dir / "summary.json").read_text())["steps"] == 60
