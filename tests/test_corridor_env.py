@@ -248,3 +248,20 @@ def test_random_layout_cache_does_not_change_observations():
     assert len(cached.unwrapped._bundles) >= 1 and not uncached.unwrapped._bundles
     cached.close()
     uncached.close()
+
+
+def test_import_is_cheap_and_exit_without_close_is_clean():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, ssoc, gymnasium as gym\n"
+        "assert 'panda3d' not in sys.modules  # registration loads nothing heavy\n"
+        "envs = [gym.make('ssoc/CorridorColor-v0', render_mode='rgb_array') for _ in range(2)]\n"
+        "for e in envs:\n"
+        "    e.reset(seed=0); e.step(e.action_space.sample()); e.render()\n"
+        "print('done')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "done"
