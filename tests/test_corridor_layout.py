@@ -126,3 +126,16 @@ def test_color_plan_gates_the_wrong_branch():
                 wrong_first = j.wrong_dead_end[0]
                 assert lay.shortest_path(wrong_first, plan.goal_cells(0), plan.gates, avoid=[j.cell]) is None
     assert seen == {("green", True), ("red", False)}
+
+
+def test_shipped_generated_layouts_are_reproducible():
+    import re
+
+    from ssoc.envs.corridor.layout import _layout_dir
+
+    for name in ("twisty", "color", "arrows"):
+        text = (_layout_dir() / f"{name}.txt").read_text()
+        m = re.search(r"generate_layout\((\d+), '(\w+)', size=\((\d+), (\d+)\), length=(\w+)\)", text)
+        seed, kind, a, b, length = m.groups()
+        lay = generate_layout(int(seed), kind, size=(int(a), int(b)), length=None if length == "None" else int(length))
+        assert lay.rows == load_layout(name).rows

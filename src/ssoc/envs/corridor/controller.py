@@ -21,12 +21,12 @@ import math
 import gymnasium as gym
 import numpy as np
 
-from ssoc.envs.corridor.layout import Cell
+from ssoc.envs.corridor.layout import Cell, Layout
 
 __all__ = ["CenterlineController", "centerline"]
 
 
-def centerline(cells: list[Cell], layout, extend: float = 6.0, spacing: float = 0.05) -> np.ndarray:  # noqa: ANN001
+def centerline(cells: list[Cell], layout: Layout, extend: float = 6.0, spacing: float = 0.05) -> np.ndarray:
     """Dense ``(n, 2)`` polyline through the centres of ``cells``, corners rounded to quarter circles.
 
     Each corner becomes a quarter circle of radius half a cell about the inner corner (the full-lock
