@@ -210,13 +210,17 @@ class WallIndex:
         xmax = np.maximum(seg[:, 0], seg[:, 2])
         ymin = np.minimum(seg[:, 1], seg[:, 3])
         ymax = np.maximum(seg[:, 1], seg[:, 3])
-        self._near: dict[Cell, tuple[tuple, ...]] = {}
-        for r, c in layout.open_cells:
-            bx0, bx1 = (c - 1) * s, (c + 2) * s
-            by0, by1 = (h - 2 - r) * s, (h + 1 - r) * s
-            sel = (xmax >= bx0) & (xmin <= bx1) & (ymax >= by0) & (ymin <= by1)
-            self._near[(r, c)] = prepare_segments(seg[sel])
         self.prepared = prepare_segments(seg)
+        cells = np.array(layout.open_cells, dtype=np.float64).reshape(-1, 2)
+        bx0 = ((cells[:, 1] - 1) * s)[:, None]
+        bx1 = ((cells[:, 1] + 2) * s)[:, None]
+        by0 = ((h - 2 - cells[:, 0]) * s)[:, None]
+        by1 = ((h + 1 - cells[:, 0]) * s)[:, None]
+        sel = (xmax[None] >= bx0) & (xmin[None] <= bx1) & (ymax[None] >= by0) & (ymin[None] <= by1)
+        prep = self.prepared
+        self._near: dict[Cell, tuple[tuple, ...]] = {
+            cell: tuple(prep[k] for k in np.flatnonzero(row)) for cell, row in zip(layout.open_cells, sel, strict=True)
+        }
 
     def near(self, cell: Cell) -> tuple[tuple, ...]:
         """Prepared segments in the 3x3 neighbourhood of ``cell`` (all of them for a cell off the floor)."""
