@@ -17,7 +17,7 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
         description="Train an agent. A preset holds the paper's settings for an env; flags override it.",
     )
     p.add_argument("--env", help="environment id (see `ssoc envs`); default: the preset's")
-    p.add_argument("--algo", help="sac | sac-discrete | ssoc; default: the preset's")
+    p.add_argument("--algo", help="ssoc | sac | sac-discrete | soc | sac-her; default: the preset's")
     p.add_argument("--preset", help="preset name (see `ssoc presets`); default: the env's own preset")
     p.add_argument("--seed", type=int, help="one seed for everything (default 0)")
     p.add_argument("--steps", type=float, help="environment steps (e.g. 2e4)")

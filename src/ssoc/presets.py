@@ -103,7 +103,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "mlp_hidden": (256,),
         "steps": 20_000,
         "eval_every": 5000,
-        "eval_episodes": 10,
+        "eval_episodes": 50,
         "checkpoint_every": 10_000,
     },
     "cartpole": {
