@@ -6,7 +6,13 @@ STAMP := $(VENV)/.installed
 # torch is pinned in the install step (a CPU build lies on local disk; an unpinned torch pulls CUDA).
 TORCH_PIN ?= torch==2.13.0
 
-.PHONY: demo test lint venv clean
+# Gym-Duckietown (optional, non-commercial licence) pins numpy 1.x, so it gets its own venv (docs/envs.md).
+DT_VENV := .venv-duckietown
+DT_PY := $(DT_VENV)/bin/python
+DT_STAMP := $(DT_VENV)/.installed
+DT_PINS ?= duckietown-gym-daffy==6.1.34 numpy==1.23.5 pyglet==1.5.31 "opencv-python<4.11"
+
+.PHONY: demo test lint venv duckietown clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -14,21 +20,31 @@ $(PY):
 
 $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install -q "$(TORCH_PIN)"
-	$(PY) -m pip install -q -e ".[dev]" "$(TORCH_PIN)"
+	$(PY) -m pip install -q -e ".[dev,atari]" "$(TORCH_PIN)"
 	touch $(STAMP)
+
+$(DT_STAMP): pyproject.toml
+	$(PYTHON) -m venv $(DT_VENV)
+	$(DT_PY) -m pip install -q --upgrade pip
+	$(DT_PY) -m pip install -q $(DT_PINS) "gymnasium>=1.0" "$(TORCH_PIN)" tqdm tensorboard pytest
+	$(DT_PY) -m pip install -q --no-deps -e .
+	touch $(DT_STAMP)
+
+duckietown: $(DT_STAMP)
 
 venv: $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/ssoc demo --out runs/demo
 
-test: $(STAMP)
+test: $(STAMP) $(DT_STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(PY) -m pytest -q tests
+	$(DT_PY) -m pytest -q -p no:cacheprovider -W ignore::DeprecationWarning tests/test_duckietown.py
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/ruff format --check src tests benchmarks
 
 clean:
-	rm -rf $(VENV) runs
+	rm -rf $(VENV) $(DT_VENV) runs

@@ -92,6 +92,9 @@ class DuckietownEnv(gym.Env):
         frame_rate: simulated steps per second (the simulator's default, 30).
         accept_start_angle_deg: random starts are at most this far from the lane direction.
         crop_rows: ``(start, stop)`` camera rows kept (default ``(30, 120)``: the sky and horizon are dropped).
+
+    ``reset(options={"start_pose": (x, z, heading)})`` starts the episode at that pose (metres, radians, the
+    simulator's frame: heading 0 drives towards +x, pi/2 towards -z) instead of a random one.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -131,6 +134,7 @@ class DuckietownEnv(gym.Env):
                 seed=0,
             )
         self._setup_map()
+        self._map_start = (self.sim.user_tile_start, self.sim.start_pose)  # (None, None): random starts
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.image_space = spaces.Box(0, 255, shape=(r1 - r0, CAMERA_WIDTH, 1), dtype=np.uint8)
         self.observation_space = self._make_observation_space()
@@ -160,6 +164,14 @@ class DuckietownEnv(gym.Env):
         return (-1.0 if offroad else 0.0), offroad, {}
 
     # ------------------------------------------------------------------ helpers
+    def _set_start_pose(self, x: float, z: float, heading: float) -> None:
+        """Start the next episode at ``(x, z)`` metres, ``heading`` radians (the simulator's frame and its own
+        start-pose mechanism, so its dynamics state is initialised there)."""
+        ts = self.sim.road_tile_size
+        i, j = int(x // ts), int(z // ts)
+        self.sim.user_tile_start = (i, j)
+        self.sim.start_pose = [[float(x) - i * ts, 0.0, float(z) - j * ts], float(heading)]
+
     def _reset_gl_matrix(self) -> None:
         """Load the identity modelview matrix before the simulator's ``reset``.
 
@@ -192,7 +204,10 @@ class DuckietownEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self.sim.seed(int(seed))
+        self.sim.user_tile_start, self.sim.start_pose = self._map_start
         self._before_reset(options)
+        if options and options.get("start_pose") is not None:
+            self._set_start_pose(*options["start_pose"])
         self._reset_gl_matrix()
         self._rgb = self.sim.reset()
         self._steps = 0
@@ -337,11 +352,10 @@ class DuckietownArrowsEnv(DuckietownEnv):
         self.goal = goal
         ts = self.sim.road_tile_size
         rng = self.np_random
-        dx = float(rng.uniform(0.1, 0.4)) * ts
-        dz = self.START_LANE_Z * ts + float(rng.uniform(-0.02, 0.02))
-        angle = float(rng.uniform(-0.1, 0.1))
-        self.sim.user_tile_start = self.START_TILE
-        self.sim.start_pose = [[dx, 0.0, dz], angle]
+        i, j = self.START_TILE
+        x = (i + float(rng.uniform(0.1, 0.4))) * ts
+        z = (j + self.START_LANE_Z) * ts + float(rng.uniform(-0.02, 0.02))
+        self._set_start_pose(x, z, float(rng.uniform(-0.1, 0.1)))
 
     def _after_reset(self, options: dict[str, Any] | None) -> np.ndarray:
         route = self.ROUTES[self.goal]

@@ -1,0 +1,199 @@
+"""ssoc/Duckietown-v0 and ssoc/DuckietownArrows-v0 on the real simulator (runs in .venv-duckietown).
+
+`make test` runs this file with ``.venv-duckietown/bin/python``; in the main venv (numpy 2, no simulator)
+everything but the missing-extra check is skipped.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ssoc  # noqa: F401  (registers the ids)
+from ssoc.envs.external import MissingExtraError
+from ssoc.envs.wrappers import rgb_to_gray
+
+try:
+    from ssoc.envs.duckietown import import_simulator
+
+    import_simulator()
+    HAVE_SIM = True
+except MissingExtraError:
+    HAVE_SIM = False
+
+needs_sim = pytest.mark.skipif(not HAVE_SIM, reason="gym-duckietown not installed (make duckietown)")
+pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")  # numpy 1.23 warnings inside the simulator
+TS = 0.585  # tile size of the shipped maps, metres
+
+
+@pytest.mark.skipif(HAVE_SIM, reason="the simulator is installed here")
+def test_missing_simulator_gives_install_hint():
+    with pytest.raises(MissingExtraError, match="make duckietown"):
+        gym.make("ssoc/Duckietown-v0")
+
+
+@pytest.fixture(scope="module")
+def lane_env():
+    env = gym.make("ssoc/Duckietown-v0", render_mode="rgb_array")
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def arrows_env():
+    env = gym.make("ssoc/DuckietownArrows-v0", render_mode="rgb_array")
+    yield env
+    env.close()
+
+
+@needs_sim
+def test_spaces_and_observation(lane_env):
+    env = lane_env
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    assert env.observation_space == gym.spaces.Box(0, 255, (90, 160, 1), np.uint8)
+    assert env.spec.max_episode_steps == 1500
+    assert env.unwrapped.map_name == "zigzag_dists"
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (90, 160, 1) and obs.dtype == np.uint8
+    rgb = env.render()
+    assert rgb.shape == (120, 160, 3) and rgb.dtype == np.uint8
+    assert np.array_equal(obs, rgb_to_gray(rgb[30:]))  # gray, top 30 rows (sky) dropped
+    obs, *_ = env.step(np.array([0.2], np.float32))
+    assert np.array_equal(obs, rgb_to_gray(env.render()[30:]))
+
+
+@needs_sim
+def test_action_mapping(lane_env, monkeypatch):
+    env = lane_env.unwrapped
+    sent = []
+    real_step = env.sim.step
+
+    def spy(action):
+        sent.append(np.array(action, dtype=float))
+        return real_step(action)
+
+    monkeypatch.setattr(env.sim, "step", spy)
+    env.reset(seed=1)
+    for a in (0.3, -1.0, 1.0, 2.5, -7.0):
+        env.step(np.array([a], np.float32))
+    expect = [(0.35, 5 * 0.3), (0.35, -5.0), (0.35, 5.0), (0.35, 5.0), (0.35, -5.0)]
+    np.testing.assert_allclose(np.array(sent), np.array(expect), rtol=1e-6)
+
+
+@needs_sim
+def test_reward_minus_one_exactly_when_leaving_the_road(lane_env):
+    """Drive straight from a random start (zigzag_dists is all curves): 0 while the simulator's pose is valid,
+    -1 and terminated on the first step whose pose is invalid (the simulator's own check)."""
+    env = lane_env
+    sim = env.unwrapped.sim
+    for seed in (2, 3):
+        env.reset(seed=seed)
+        rewards = []
+        for _ in range(400):
+            assert sim._valid_pose(sim.cur_pos, sim.cur_angle)
+            obs, r, terminated, truncated, info = env.step(np.array([0.0], np.float32))
+            rewards.append(r)
+            if terminated or truncated:
+                break
+        assert terminated and not truncated
+        assert info["offroad"] and "invalid pose" in info["msg"]
+        assert not sim._valid_pose(sim.cur_pos, sim.cur_angle)
+        assert rewards[-1] == -1.0 and all(r == 0.0 for r in rewards[:-1])
+        assert len(rewards) < 400
+
+
+@needs_sim
+def test_start_pose_option_and_straight_driving(lane_env):
+    # zigzag_dists: tile (1, 3) is straight/S; drive south in the right lane (x = 1.3 tiles) for 100 steps
+    env = lane_env
+    obs, info = env.reset(seed=0, options={"start_pose": (1.3 * TS, 3.1 * TS, -np.pi / 2)})
+    np.testing.assert_allclose(info["position"], (1.3 * TS, 3.1 * TS), atol=1e-9)
+    assert info["tile"] == (1, 3)
+    for _ in range(100):
+        obs, r, terminated, truncated, info = env.step(np.array([0.0], np.float32))
+        assert r == 0.0 and not terminated
+    # 100 steps at ~8 mm/step
+    assert 0.6 < info["position"][1] - 3.1 * TS < 1.0
+
+
+@needs_sim
+def test_seeding_is_reproducible(lane_env):
+    env = lane_env
+
+    def roll(seed):
+        obs, info = env.reset(seed=seed)
+        out = [obs]
+        for k in range(15):
+            obs, *_ = env.step(np.array([np.sin(k / 3)], np.float32))
+            out.append(obs)
+        return np.stack(out), info["position"]
+
+    a, pa = roll(5)
+    b, pb = roll(6)
+    c, pc = roll(5)
+    assert np.array_equal(a, c) and np.array_equal(pa, pc)
+    assert not np.array_equal(pa, pb)
+
+
+@needs_sim
+def test_check_env(lane_env, arrows_env):
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(lane_env.unwrapped, skip_render_check=True)
+    check_env(arrows_env.unwrapped, skip_render_check=True)
+
+
+@needs_sim
+def test_arrows_spaces_and_signs(arrows_env):
+    env = arrows_env
+    u = env.unwrapped
+    assert env.observation_space == gym.spaces.Dict(
+        {"image": gym.spaces.Box(0, 255, (90, 160, 1), np.uint8), "goal": gym.spaces.Box(0.0, 1.0, (3,), np.float32)}
+    )
+    shown = {}
+    for goal in range(3):
+        obs, info = env.reset(seed=goal, options={"goal": goal})
+        assert info["goal"] == goal and obs["goal"].tolist() == [float(k == goal) for k in range(3)]
+        assert obs["image"].shape == (90, 160, 1)
+        assert info["tile"] == (2, 3)  # the start tile, heading east
+        shown[goal] = sorted(key for key, obj in u._signs.items() if obj.visible)
+        assert all(obj.kind.startswith("sign_oneway_") for obj in u._signs.values())
+    assert shown == {
+        0: [("T31", "left"), ("T33", "left")],
+        1: [("T31", "right"), ("T33", "left")],
+        2: [("T33", "right"), ("T35", "right")],
+    }
+    # the signs are rendered: goal 0 and goal 2 show different signs at the first T, so the images differ
+    a, _ = env.reset(seed=9, options={"goal": 0})
+    b, _ = env.reset(seed=9, options={"goal": 2})
+    assert np.array_equal(a["goal"], [1, 0, 0]) and not np.array_equal(a["image"], b["image"])
+    c, _ = env.reset(seed=9, options={"goal": 1})  # same first sign as goal 0; the second is far out of view
+    assert np.array_equal(a["image"], c["image"])
+
+
+@needs_sim
+@pytest.mark.parametrize("goal", [0, 1, 2])
+def test_arrows_goal_rewards(arrows_env, goal):
+    """Start inside each goal window (driving along its lane): +1 for the episode's goal, -0.5 for another."""
+    env = arrows_env
+    windows = {0: (2.5 * TS, 1.3 * TS, np.pi), 1: (4.5 * TS, 1.7 * TS, 0.0), 2: (2.5 * TS, 5.3 * TS, np.pi)}
+    for target in range(3):
+        env.reset(seed=0, options={"goal": target, "start_pose": windows[goal]})
+        _, r, terminated, truncated, info = env.step(np.array([0.0], np.float32))
+        assert terminated and not truncated and info["goal_reached"] == goal
+        assert r == (1.0 if goal == target else -0.5) and info["success"] == (goal == target)
+
+
+@needs_sim
+def test_arrows_offroad_and_driving_reward(arrows_env):
+    env = arrows_env
+    env.reset(seed=4, options={"goal": 1})
+    rewards = []
+    for _ in range(300):
+        obs, r, terminated, truncated, info = env.step(np.array([-1.0], np.float32))  # hard right: off the road
+        rewards.append(r)
+        if terminated or truncated:
+            break
+    assert terminated and info["offroad"] and not info["success"]
+    assert rewards[-1] == -1.0 and all(r == 0.0 for r in rewards[:-1])

@@ -1,0 +1,146 @@
+"""ssoc/RiverRaid-v0: action set, crash-only reward at the exact crash step, preprocessing, seeding."""
+
+from __future__ import annotations
+
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+ale_py = pytest.importorskip("ale_py")
+cv2 = pytest.importorskip("cv2")
+
+from ssoc.envs.external import MissingExtraError  # noqa: E402
+from ssoc.envs.factory import make_env  # noqa: E402
+from ssoc.envs.riverraid import ACTION_NAMES, ALE_ACTIONS, CRASH_RAM_INDEX, RiverRaidEnv  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = RiverRaidEnv()
+    yield e
+    e.close()
+
+
+def _crash_byte(env: RiverRaidEnv) -> int:
+    return int(env.ale.getRAM()[CRASH_RAM_INDEX])
+
+
+def test_spaces_and_action_mapping(env):
+    assert env.action_space == gym.spaces.Discrete(6)
+    assert env.observation_space == gym.spaces.Box(0, 255, (84, 84, 1), np.uint8)
+    assert ALE_ACTIONS == (0, 1, 3, 4, 11, 12)
+    assert (
+        tuple(a.name for a in env._actions)
+        == ACTION_NAMES
+        == (
+            "NOOP",
+            "FIRE",
+            "RIGHT",
+            "LEFT",
+            "RIGHTFIRE",
+            "LEFTFIRE",
+        )
+    )
+    # none of them is an UP or DOWN action (those change the plane's speed)
+    assert not any("UP" in n or "DOWN" in n for n in ACTION_NAMES)
+
+
+def test_reset_starts_in_flight(env):
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (84, 84, 1) and obs.dtype == np.uint8
+    assert _crash_byte(env) == 0  # flying: the opening scroll is over
+    assert info["lives"] == 4 and info["score"] == 0.0
+    assert 70 <= info["episode_frame_number"] <= 100  # the ~80-frame opening scroll, FIRE held
+
+
+def test_reward_is_minus_one_exactly_at_the_crash(env):
+    """Random play: 0 while flying, -1 and terminated on the step whose frames flip RAM byte 70 to non-zero;
+    the lives counter drops later (the game's own, delayed crash signal), confirming a real crash."""
+    rng = np.random.default_rng(1)
+    for seed in (1, 2):
+        env.reset(seed=seed)
+        rewards, score = [], 0.0
+        for _ in range(3000):
+            assert _crash_byte(env) == 0  # still flying before every step
+            obs, r, terminated, truncated, info = env.step(int(rng.integers(6)))
+            rewards.append(r)
+            score += info["game_reward"]
+            assert not truncated
+            if terminated:
+                break
+        assert terminated and info["crash"]
+        assert rewards[-1] == -1.0 and all(r == 0.0 for r in rewards[:-1])
+        assert _crash_byte(env) != 0
+        assert info["score"] == score and info["lives"] == 4
+        # the game keeps running underneath: its lives counter drops ~44 agent steps after the crash
+        frames = 0
+        while env.ale.lives() == 4 and frames < 400:
+            env.ale.act(env._noop)
+            frames += 1
+        assert env.ale.lives() == 3 and 150 <= frames <= 200
+        with pytest.raises(RuntimeError):
+            env.step(0)
+
+
+def test_observation_is_pooled_resized_gray(env):
+    env.reset(seed=3)
+    obs, *_ = env.step(1)
+    pooled = np.maximum(env._frames[0], env._frames[1])
+    expect = cv2.resize(pooled, (84, 84), interpolation=cv2.INTER_AREA)[:, :, None]
+    assert np.array_equal(obs, expect)
+    # the newest frame is ALE's grayscale screen
+    assert np.array_equal(env._frames[env._last], env.ale.getScreenGrayscale())
+
+
+def test_seeding_is_reproducible():
+    def roll(e, seed):
+        obs, _ = e.reset(seed=seed)
+        out, rng = [obs], np.random.default_rng(0)
+        for _ in range(60):
+            obs, r, term, *_ = e.step(int(rng.integers(6)))
+            out.append(obs)
+            if term:
+                break
+        return np.stack(out)
+
+    a, b = RiverRaidEnv(), RiverRaidEnv()
+    try:
+        assert np.array_equal(roll(a, 7), roll(b, 7))
+        assert np.array_equal(roll(a, 7), roll(a, 7))
+    finally:
+        a.close()
+        b.close()
+
+
+def test_check_env_and_make_env():
+    from gymnasium.utils.env_checker import check_env
+
+    e = gym.make("ssoc/RiverRaid-v0", render_mode="rgb_array").unwrapped
+    check_env(e, skip_render_check=False)
+    e.reset(seed=0)
+    assert e.render().shape == (210, 160, 3)
+    e.close()
+    stacked = make_env("ssoc/RiverRaid-v0", frame_stack=4)
+    obs, _ = stacked.reset(seed=0)
+    assert obs.shape == (4, 84, 84, 1) and stacked.action_space.n == 6
+    assert stacked.spec.max_episode_steps == 27_000
+    stacked.close()
+
+
+def test_no_op_starts_and_sticky_actions_kwargs():
+    e = RiverRaidEnv(repeat_action_probability=0.0, noop_max=30)
+    frames = set()
+    for seed in range(4):
+        _, info = e.reset(seed=seed)
+        frames.add(info["episode_frame_number"])
+        assert _crash_byte(e) == 0
+    assert len(frames) > 1  # different numbers of no-op steps
+    e.close()
+
+
+def test_missing_extra_message(monkeypatch):
+    monkeypatch.setitem(sys.modules, "ale_py", None)
+    with pytest.raises(MissingExtraError, match=r'pip install -e "\.\[atari\]"'):
+        RiverRaidEnv()
