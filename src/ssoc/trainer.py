@@ -319,6 +319,7 @@ class Trainer:
                         self.logger.scalars(
                             self.step, {k: float(np.mean(v)) for k, v in window.items()}, "train/"
                         )
+                        self.logger.flush()  # a running job can be followed in its CSVs
                         window.clear()
                     if stop_after is not None and steps_this_call >= stop_after:
                         return {"interrupted_at": self.step}

@@ -66,7 +66,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ssoc.agents.sac import SACConfig, batch_to_tensors, polyak_update
+from ssoc.agents.sac import SACConfig, batch_to_tensors, make_adam, polyak_update
 from ssoc.config import RunConfig
 from ssoc.nets import (
     CategoricalPolicy,
@@ -153,10 +153,10 @@ class SOCLearner(nn.Module):
         def params(*modules: nn.Module | None) -> list[nn.Parameter]:
             return [p for m in modules if m is not None for p in m.parameters()]
 
-        self.critic_opt = torch.optim.Adam(params(self.encoder, self.critic), lr=cfg.lr)
-        self.actor_opt = torch.optim.Adam(params(self.actor, self.actor_encoder), lr=cfg.lr)
-        self.termination_opt = torch.optim.Adam(params(self.termination, self.termination_encoder), lr=cfg.lr)
-        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=cfg.lr)
+        self.critic_opt = make_adam(params(self.encoder, self.critic), lr=cfg.lr)
+        self.actor_opt = make_adam(params(self.actor, self.actor_encoder), lr=cfg.lr)
+        self.termination_opt = make_adam(params(self.termination, self.termination_encoder), lr=cfg.lr)
+        self.alpha_opt = make_adam([self.log_alpha], lr=cfg.lr)
         self.updates = 0
 
     @property

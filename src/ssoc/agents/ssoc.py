@@ -53,7 +53,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ssoc.agents.sac import SACLearner, batch_to_tensors, polyak_update
+from ssoc.agents.sac import SACLearner, batch_to_tensors, make_adam, polyak_update
 from ssoc.config import RunConfig
 from ssoc.nets import DiscreteTerminationHead, ObservationEncoder, TerminationHead, obs_to_tensors
 from ssoc.replay import ReplayBuffer
@@ -178,7 +178,7 @@ class SSOCAgent:
         learner = SACLearner(self.observation_space, self.action_space, self.cfg.sac_config(), self.device)
         beta = TerminationNet(self.observation_space, self.action_space, self.cfg).to(self.device)
         beta_target = copy.deepcopy(beta).requires_grad_(False)
-        return Option(learner, beta, beta_target, torch.optim.Adam(beta.parameters(), lr=self.cfg.lr))
+        return Option(learner, beta, beta_target, make_adam(beta.parameters(), lr=self.cfg.lr))
 
     def _begin_option(self) -> None:
         self.options.append(self._make_option())
@@ -512,7 +512,7 @@ class SSOCAgent:
         held = self._dataset(self.rollout(max(cfg.bce_rollout_transitions // 4, 50)))
         before = self._accuracy(opt, *held)
         opt.beta.requires_grad_(True).train()
-        optim = torch.optim.Adam(opt.beta.parameters(), lr=cfg.lr)
+        optim = make_adam(opt.beta.parameters(), lr=cfg.lr)
         losses = []
         for _ in range(cfg.bce_steps if len(y) else 0):
             idx = balanced_indices(y, cfg.bce_batch_size, self.rng, cfg.beta_threshold)
