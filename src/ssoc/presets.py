@@ -26,6 +26,39 @@ _CORRIDOR: dict[str, Any] = {
     "refit_first_beta": False,  # "only the first policy's termination function is not updated using BCE"
 }
 
+# Table III - Atari River Raid (ssoc/RiverRaid-v0): K 4, alpha_min 0.01, gamma_beta 0.95, Nature-DQN CNN.
+_RIVERRAID: dict[str, Any] = {
+    **_CORRIDOR,
+    "env": "ssoc/RiverRaid-v0",
+    "encoder": "nature",
+    "frame_stack": 4,
+    "alpha_min": 0.01,
+    "gamma_beta": 0.95,
+    "buffer_tail": 25,  # "we store only the last 25 time steps in the replay buffer"
+    "refit_first_beta": True,  # only the 3D navigation setting keeps option 1's beta without the BCE refit
+    # Discrete SAC's target entropy is target_entropy_scale * log|A|. At the usual 0.98 the target sits just
+    # below the uniform policy's entropy (log 6 = 1.79 nats), so the temperature mostly grows and alpha would
+    # seldom fall below alpha_min = 0.01, SSOC's end-of-option test. 0.2 (0.36 nats, e.g. one action at
+    # p ~ 0.93) lets alpha fall once the policy is more random than that.
+    "target_entropy_scale": 0.2,
+}
+# Table IV - Gym-Duckietown (ssoc/Duckietown-v0): buffer 10^3, K 4, the paper's encoder with a 2x2 third 2D conv
+# and seven 1D convs for the 90x160 input; policy tanh * 5 (the env's steer_scale); sampled actions at eval.
+_DUCKIETOWN: dict[str, Any] = {
+    **_CORRIDOR,
+    "env": "ssoc/Duckietown-v0",
+    "encoder": "image",
+    "buffer_size": 1000,
+    "frame_stack": 4,
+    "alpha_min": 0.01,
+    "gamma_beta": 0.95,
+    "conv_kernels": (5, 3, 2),
+    "temporal_layers": 7,
+    "max_options": 2,
+    "eval_deterministic": False,
+    "refit_first_beta": True,
+}
+
 PRESETS: dict[str, dict[str, Any]] = {
     "corridor": {**_CORRIDOR, "steps": 300_000},
     "corridor-4": {**_CORRIDOR, "max_options": 4, "steps": 400_000},
@@ -71,6 +104,29 @@ PRESETS: dict[str, dict[str, Any]] = {
         "env": "ssoc/CorridorInstruction-v0",
         "algo": "sac-her",
         "frame_stack": 20,
+        "steps": 300_000,
+    },
+    # --- External testbeds (optional extras; see docs/envs.md) ---
+    # Table III - Atari River Raid: Nature-DQN CNN, discrete SAC, only the last 25 steps of each episode kept.
+    "riverraid": {**_RIVERRAID, "max_options": 2, "steps": 400_000},
+    "riverraid-3": {**_RIVERRAID, "max_options": 3, "steps": 600_000},
+    "riverraid-sac": {**_RIVERRAID, "algo": "sac-discrete", "steps": 400_000},
+    "riverraid-soc": {**_RIVERRAID, "algo": "soc", "max_options": 2, "steps": 400_000},
+    "riverraid-3-soc": {**_RIVERRAID, "algo": "soc", "max_options": 3, "steps": 600_000},
+    # Table IV - Duckietown lane keeping, 2 options; actions sampled at evaluation too.
+    "duckietown": {**_DUCKIETOWN, "steps": 300_000},
+    "duckietown-no-plus-one": {**_DUCKIETOWN, "inter_option_reward": False, "steps": 300_000},
+    "duckietown-sac": {**_DUCKIETOWN, "algo": "sac", "steps": 300_000},
+    # Table VI - Duckietown with arrow signs, 3 goals: K = 6, gamma_beta = 0.97. Table VI lists only the SAC
+    # settings; t_min, the goal terminations and no +1 reward follow the corridor arrow task (Table V).
+    "duckietown-arrows": {
+        **_DUCKIETOWN,
+        "env": "ssoc/DuckietownArrows-v0",
+        "frame_stack": 6,
+        "gamma_beta": 0.97,
+        "t_min": 16,
+        "inter_option_reward": False,
+        "goal_terminations": True,
         "steps": 300_000,
     },
     # A few-minute SSOC run on the plain corridor for `make demo`: same networks, small budgets.
@@ -129,6 +185,9 @@ DEFAULT_PRESET_FOR_ENV = {
     "ssoc/CorridorColor-v0": "corridor-color",
     "ssoc/CorridorInstruction-v0": "corridor-instruction",
     "ssoc/CorridorArrows-v0": "corridor-arrows",
+    "ssoc/RiverRaid-v0": "riverraid",
+    "ssoc/Duckietown-v0": "duckietown",
+    "ssoc/DuckietownArrows-v0": "duckietown-arrows",
     "Pendulum-v1": "pendulum",
     "CartPole-v1": "cartpole",
 }
