@@ -77,7 +77,31 @@ def import_simulator() -> Any:
         ) from e
     for name in ("gym-duckietown", "duckietown_world", "dt-world", "zuper_typing", "aido_schemas"):
         logging.getLogger(name).setLevel(logging.WARNING)
+    _cache_texture_lookup()
     return Sim
+
+
+def _cache_texture_lookup() -> None:
+    """Memoise the simulator's texture-file lookup (a speed-up only; the results are unchanged).
+
+    ``Simulator.reset`` calls ``duckietown_world.get_texture_file`` for every tile, and each call scans the
+    package's whole resource list with ``str.endswith`` (~3.5 ms): ~280 ms of the ~290 ms of a reset on
+    ``zigzag_dists`` (81 tiles). The list of files shipped with the package does not change while it runs.
+    """
+    import functools
+
+    import gym_duckietown.simulator as simulator
+
+    if getattr(simulator.get_texture_file, "_ssoc_cached", False):
+        return
+    lookup = functools.lru_cache(maxsize=None)(lambda name: tuple(original(name)))
+    original = simulator.get_texture_file
+
+    def get_texture_file(tex_name: str) -> list:
+        return list(lookup(tex_name))
+
+    get_texture_file._ssoc_cached = True  # type: ignore[attr-defined]
+    simulator.get_texture_file = get_texture_file
 
 
 class DuckietownEnv(gym.Env):
