@@ -133,10 +133,10 @@ PRESETS: dict[str, dict[str, Any]] = {
     "demo": {
         **_CORRIDOR,
         "frame_stack": 4,
-        "steps": 6000,
+        "steps": 4500,
         "max_options": 3,
-        "learning_starts": 300,
-        "option_max_steps": 2000,
+        "learning_starts": 200,
+        "option_max_steps": 1500,
         "alpha_min": 0.3,
         "lr": 1e-3,
         "bce_rollout_transitions": 400,
