@@ -201,9 +201,7 @@ def apply_overrides(cfg: RunConfig, overrides: dict[str, Any]) -> RunConfig:
     known = set(field_names())
     unknown = [k for k in overrides if k not in known]
     if unknown:
-        raise ConfigError(
-            f"unknown config field(s): {', '.join(sorted(unknown))} (see `ssoc presets --fields`)"
-        )
+        raise ConfigError(f"unknown config field(s): {', '.join(sorted(unknown))} (see `ssoc presets --fields`)")
     return dataclasses.replace(cfg, **{k: _coerce(k, v) for k, v in overrides.items()})
 
 

@@ -237,9 +237,7 @@ class GaussianPolicy(nn.Module):
             x = mu + log_std.exp() * torch.randn_like(mu)
         return torch.tanh(x), tanh_gaussian_log_prob(x, mu, log_std)
 
-    def distribution(
-        self, s: torch.Tensor, cond: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
+    def distribution(self, s: torch.Tensor, cond: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """(mu, sigma) of the pre-tanh Gaussian, for plots of each option's action distribution."""
         mu, log_std = self(s, cond)
         return mu, log_std.exp()
@@ -298,31 +296,10 @@ class TerminationHead(QHead):
         return torch.sigmoid(self(s, a))
 
 
-class CategoricalPolicy(nn.Module):
-    """Discrete policy: logits over |A| actions (discrete SAC, Christodoulou 2019)."""
-
-    def __init__(
-        self, in_dim: int, n_actions: int, hidden: Sequence[int] = (256,), cond_dim: int = 0
-    ) -> None:
-        super().__init__()
-        self.cond = Embedding(cond_dim) if cond_dim else None
-        d = in_dim + (self.cond.out_dim if self.cond else 0)
-        self.net = _mlp(d, hidden, n_actions)
-
-    def forward(self, s: torch.Tensor, cond: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Returns (probs, log_probs), each (B, |A|)."""
-        if self.cond is not None:
-            s = torch.cat([s, self.cond(cond)], dim=1)
-        logp = F.log_softmax(self.net(s), dim=-1)
-        return logp.exp(), logp
-
-
 class DiscreteQHead(nn.Module):
-    """Q(s, .) for every discrete action at once."""
+    """Q(s, .) for every discrete action at once (an MLP on the state vector and the embedded ``cond``)."""
 
-    def __init__(
-        self, in_dim: int, n_actions: int, hidden: Sequence[int] = (256,), cond_dim: int = 0
-    ) -> None:
+    def __init__(self, in_dim: int, n_actions: int, hidden: Sequence[int] = (256,), cond_dim: int = 0) -> None:
         super().__init__()
         self.cond = Embedding(cond_dim) if cond_dim else None
         d = in_dim + (self.cond.out_dim if self.cond else 0)
@@ -332,6 +309,15 @@ class DiscreteQHead(nn.Module):
         if self.cond is not None:
             s = torch.cat([s, self.cond(cond)], dim=1)
         return self.net(s)
+
+
+class CategoricalPolicy(DiscreteQHead):
+    """Discrete policy: a softmax over the |A| outputs (discrete SAC, Christodoulou 2019)."""
+
+    def forward(self, s: torch.Tensor, cond: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Returns (probs, log_probs), each (B, |A|)."""
+        logp = F.log_softmax(super().forward(s, cond), dim=-1)
+        return logp.exp(), logp
 
 
 class DiscreteTerminationHead(DiscreteQHead):

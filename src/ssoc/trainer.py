@@ -60,9 +60,7 @@ def setup_torch(cfg: RunConfig) -> None:
 class RunLogger:
     """TensorBoard + CSV scalars of one run directory (a resume appends, dropping rows past its step)."""
 
-    def __init__(
-        self, run_dir: Path, resume_step: int | None = None, extra_episode_fields: list[str] = ()
-    ) -> None:
+    def __init__(self, run_dir: Path, resume_step: int | None = None, extra_episode_fields: list[str] = ()) -> None:
         from torch.utils.tensorboard import SummaryWriter
 
         self.run_dir = run_dir
@@ -215,9 +213,7 @@ def evaluate(
 class Trainer:
     """Trains ``cfg.algo`` on ``cfg.env`` into ``run_dir`` (or resumes the run found there)."""
 
-    def __init__(
-        self, cfg: RunConfig, run_dir: str | Path, *, resume: bool = False, progress: bool = True
-    ) -> None:
+    def __init__(self, cfg: RunConfig, run_dir: str | Path, *, resume: bool = False, progress: bool = True) -> None:
         self.cfg, self.run_dir, self.progress = cfg, Path(run_dir), progress
         setup_torch(cfg)
         seed_everything(cfg.seed)
@@ -238,9 +234,7 @@ class Trainer:
             if self.ckpt_path.exists():
                 raise UserError(f"{self.run_dir} already holds a run: use --resume, or another --out")
             self.run_dir.mkdir(parents=True, exist_ok=True)
-            write_json_atomic(
-                self.run_dir / "config.json", {"config": cfg.to_dict(), "seed": cfg.seed, **run_info()}
-            )
+            write_json_atomic(self.run_dir / "config.json", {"config": cfg.to_dict(), "seed": cfg.seed, **run_info()})
         extra = list(self.agent.episode_info().keys())
         self.logger = RunLogger(self.run_dir, resume_step, extra)
 
@@ -273,9 +267,7 @@ class Trainer:
             self.rng.bit_generator.state = json.loads(ck["rng"])
             torch.set_rng_state(ck["torch_rng"])
         except (KeyError, RuntimeError, ValueError) as e:
-            raise CheckpointError(
-                f"checkpoint {self.ckpt_path} does not match this configuration: {e}"
-            ) from e
+            raise CheckpointError(f"checkpoint {self.ckpt_path} does not match this configuration: {e}") from e
         self.step, self.episode = int(ck["step"]), int(ck["episode"])
         self.last_eval, self.wall_time = int(ck["last_eval"]), float(ck["wall_time"])
         self.last_checkpoint = self.step
@@ -316,9 +308,7 @@ class Trainer:
                     if bar is not None:
                         bar.update(1)
                     if cfg.log_every and self.step % cfg.log_every == 0 and window:
-                        self.logger.scalars(
-                            self.step, {k: float(np.mean(v)) for k, v in window.items()}, "train/"
-                        )
+                        self.logger.scalars(self.step, {k: float(np.mean(v)) for k, v in window.items()}, "train/")
                         self.logger.flush()  # a running job can be followed in its CSVs
                         window.clear()
                     if stop_after is not None and steps_this_call >= stop_after:

@@ -116,9 +116,7 @@ class SACLearner(nn.Module):
             low, high = action_space.low.astype(np.float32), action_space.high.astype(np.float32)
             self.register_buffer("action_scale", torch.as_tensor((high - low) / 2.0))
             self.register_buffer("action_bias", torch.as_tensor((high + low) / 2.0))
-        self.actor_encoder = (
-            None if cfg.shared_encoder else ObservationEncoder(observation_space, cfg.encoder)
-        )
+        self.actor_encoder = None if cfg.shared_encoder else ObservationEncoder(observation_space, cfg.encoder)
         self.target_encoder = copy.deepcopy(self.encoder).requires_grad_(False)
         self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
         self.target_entropy = float(cfg.target_entropy if cfg.target_entropy is not None else default_h)
@@ -128,9 +126,7 @@ class SACLearner(nn.Module):
         actor_params = list(self.actor.parameters())
         if self.actor_encoder is not None:
             actor_params += list(self.actor_encoder.parameters())
-        self.critic_opt = make_adam(
-            list(self.encoder.parameters()) + list(self.critic.parameters()), lr=cfg.lr
-        )
+        self.critic_opt = make_adam(list(self.encoder.parameters()) + list(self.critic.parameters()), lr=cfg.lr)
         self.actor_opt = make_adam(actor_params, lr=cfg.lr)
         self.alpha_opt = make_adam([self.log_alpha], lr=cfg.lr)
         self.updates = 0
@@ -252,18 +248,15 @@ class SACLearner(nn.Module):
             "td_error": (0.5 * ((q1 - y).abs() + (q2 - y).abs())).detach(),
         }
 
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return {"critic_opt": self.critic_opt, "actor_opt": self.actor_opt, "alpha_opt": self.alpha_opt}
+
     def optim_state_dict(self) -> dict:
-        return {
-            "critic_opt": self.critic_opt.state_dict(),
-            "actor_opt": self.actor_opt.state_dict(),
-            "alpha_opt": self.alpha_opt.state_dict(),
-            "updates": self.updates,
-        }
+        return {**{k: o.state_dict() for k, o in self.optimizers().items()}, "updates": self.updates}
 
     def load_optim_state_dict(self, sd: dict) -> None:
-        self.critic_opt.load_state_dict(sd["critic_opt"])
-        self.actor_opt.load_state_dict(sd["actor_opt"])
-        self.alpha_opt.load_state_dict(sd["alpha_opt"])
+        for k, o in self.optimizers().items():
+            o.load_state_dict(sd[k])
         self.updates = int(sd["updates"])
 
 

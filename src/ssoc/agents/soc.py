@@ -66,7 +66,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ssoc.agents.sac import SACConfig, batch_to_tensors, make_adam, polyak_update
+from ssoc.agents.sac import SACConfig, SACLearner, batch_to_tensors, make_adam, polyak_update
 from ssoc.config import RunConfig
 from ssoc.nets import (
     CategoricalPolicy,
@@ -334,21 +334,17 @@ class SOCLearner(nn.Module):
             "td_error": (0.5 * ((q1 - y).abs() + (q2 - y).abs())).detach(),
         }
 
-    def optim_state_dict(self) -> dict:
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return {
-            "critic_opt": self.critic_opt.state_dict(),
-            "actor_opt": self.actor_opt.state_dict(),
-            "termination_opt": self.termination_opt.state_dict(),
-            "alpha_opt": self.alpha_opt.state_dict(),
-            "updates": self.updates,
+            "critic_opt": self.critic_opt,
+            "actor_opt": self.actor_opt,
+            "termination_opt": self.termination_opt,
+            "alpha_opt": self.alpha_opt,
         }
 
-    def load_optim_state_dict(self, sd: dict) -> None:
-        self.critic_opt.load_state_dict(sd["critic_opt"])
-        self.actor_opt.load_state_dict(sd["actor_opt"])
-        self.termination_opt.load_state_dict(sd["termination_opt"])
-        self.alpha_opt.load_state_dict(sd["alpha_opt"])
-        self.updates = int(sd["updates"])
+    # the same (de)serialisation as SAC's, over this learner's four optimizers
+    optim_state_dict = SACLearner.optim_state_dict
+    load_optim_state_dict = SACLearner.load_optim_state_dict
 
 
 class SOCAgent:
