@@ -200,10 +200,6 @@ class SSOCAgent:
         return obs_to_tensors(obs, self.observation_space, self.device)
 
     @torch.no_grad()
-    def _proposals(self, obs_t: dict, options: list[Option], deterministic: bool) -> list[torch.Tensor]:
-        return [opt.learner.act_tensor(obs_t, deterministic) for opt in options]
-
-    @torch.no_grad()
     def _terminates(self, obs_t: dict, option: Option, action_env: torch.Tensor) -> bool:
         a = action_env if self.discrete else option.learner.to_unit_action(action_env.float())
         return bool(torch.sigmoid(option.beta(obs_t, a))[0] > self.cfg.beta_threshold)
@@ -229,7 +225,6 @@ class SSOCAgent:
 
     # ------------------------------------------------------------------ acting (protocol)
     def _reset_episode_state(self, training: bool) -> None:
-        self._training_ep = training
         self._cached: Decision | None = None
         self._active: int | None = None
         self._run_len = 0
@@ -320,7 +315,7 @@ class SSOCAgent:
         # The decision at s_{t+1} (needed for the hand-over and as a_{t+1} in beta's TD target).
         nxt: Decision | None = None
         if not terminated:
-            nxt = self._decide_training_after(next_obs, d)
+            nxt = self._decide_training(next_obs)  # the acting option's run continues into s_{t+1} (t_min)
             if not truncated:
                 self._cached = nxt
         handover = bool(d.new_acts and self.k > 1 and nxt is not None and not nxt.new_acts)
@@ -347,14 +342,6 @@ class SSOCAgent:
                 if isinstance(last.get(key), float | int):
                     metrics[key] = float(last[key])
         return metrics
-
-    def _decide_training_after(self, next_obs: Any, d: Decision) -> Decision:
-        # the acting option's run continues into s_{t+1} for the t_min rule
-        saved = (self._active, self._run_len)
-        try:
-            return self._decide_training(next_obs)
-        finally:
-            self._active, self._run_len = saved
 
     @property
     def _act_dim(self) -> int:
