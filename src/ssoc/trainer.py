@@ -366,6 +366,9 @@ class Trainer:
         self.env.close()
         if self._eval_env is not None:
             self._eval_env.close()
+        close_agent = getattr(self.agent, "close", None)  # SSOC keeps an env for its termination rollouts
+        if close_agent is not None:
+            close_agent()
 
 
 def load_agent(run_dir: str | Path, device: str | None = None) -> tuple[RunConfig, Agent, gym.Env]:
