@@ -65,6 +65,11 @@ def test_sweep_schedules_skips_and_resumes(tmp_path):
     rows = summarize(specs, tmp_path)
     assert {r["arm"] for r in rows} == {"sac", "sac-small-lr"} and all(r["seeds"] == 2 for r in rows)
     assert (tmp_path / "summary.md").read_text().startswith("| arm |")
+    # a finished run asked for more steps continues from its checkpoint
+    longer = plan_sweep(arms()[:1], [0], tmp_path, {"steps": 160})
+    assert run_state(longer[0].run_dir, 160) == "partial"
+    assert execute(longer, "local")[0]["state"] == "resumed"
+    assert json.loads((longer[0].run_dir / "summary.json").read_text())["steps"] == 160
     # plots over the sweep: one curve per arm, CSV beside the PNG
     res = plot_runs([tmp_path], "episode_length", tmp_path / "len.png", window=3, label_by="dir", points=20)
     assert set(res) == {"sac", "sac-small-lr"}

@@ -119,7 +119,7 @@ def _run_sweep(specs: list, args: argparse.Namespace, out: Path) -> list:
     from ssoc.experiments.sweep import execute, format_table, run_state, summarize
 
     for s in specs:
-        print(f"{s.label:>18s} seed {s.seed}: {run_state(s.run_dir):8s} {s.run_dir}")
+        print(f"{s.label:>18s} seed {s.seed}: {run_state(s.run_dir, s.overrides.get('steps')):8s} {s.run_dir}")
     if args.dry_run:
         return []
     if args.jobs < 1:

@@ -344,7 +344,12 @@ class Trainer:
                 bar.close()
         self.wall_time = wall0 + time.perf_counter() - start
         self.save()
-        summary: dict[str, Any] = {"steps": self.step, "episodes": self.episode, "wall_time": self.wall_time}
+        summary: dict[str, Any] = {
+            "steps": self.step,
+            "episodes": self.episode,
+            "wall_time": self.wall_time,
+            "agent_finished": bool(self.agent.finished),  # SSOC: every option done before the step budget
+        }
         if cfg.eval_episodes:
             summary["final_eval"] = self.run_eval()
         self.logger.close()

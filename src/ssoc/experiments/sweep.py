@@ -51,10 +51,14 @@ class Arm:
     overrides: dict[str, Any] = field(default_factory=dict)
 
 
-def run_state(run_dir: Path) -> str:
-    """``done`` (summary.json), ``partial`` (a checkpoint to resume) or ``new``."""
-    if (run_dir / "summary.json").is_file():
-        return "done"
+def run_state(run_dir: Path, steps: int | None = None) -> str:
+    """``done`` (summary.json, with at least ``steps`` steps when given), ``partial`` (a checkpoint to resume:
+    an interrupted run, or a finished one asked for more steps) or ``new``."""
+    path = run_dir / "summary.json"
+    if path.is_file():
+        summary = json.loads(path.read_text())
+        if steps is None or summary.get("steps", 0) >= steps or summary.get("agent_finished"):
+            return "done"
     if (run_dir / "checkpoint.pt").is_file():
         return "partial"
     return "new"
@@ -67,7 +71,7 @@ def run_one(spec: RunSpec | dict, progress: bool = False) -> dict[str, Any]:
 
     if isinstance(spec, dict):
         spec = RunSpec(**spec)
-    state = run_state(spec.run_dir)
+    state = run_state(spec.run_dir, spec.overrides.get("steps"))
     if state == "done":
         return {"spec": asdict(spec), "state": "skipped", **json.loads((spec.run_dir / "summary.json").read_text())}
     if state == "partial":
