@@ -41,9 +41,7 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     try:
         obj = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as e:  # noqa: BLE001 - any unpickling error means an unreadable file
-        raise CheckpointError(
-            f"unreadable checkpoint {path}: {type(e).__name__}: {str(e).splitlines()[0]}"
-        ) from e
+        raise CheckpointError(f"unreadable checkpoint {path}: {type(e).__name__}: {str(e).splitlines()[0]}") from e
     if not isinstance(obj, dict) or "format" not in obj:
         raise CheckpointError(f"{path} is not an ssoc checkpoint")
     return obj
