@@ -594,7 +594,7 @@ class SSOCAgent:
 
 
 def write_option_figures(
-    agent: SSOCAgent, cfg: RunConfig, run_dir: str | Path, episodes: int = 5, video_steps: int = 300
+    agent: SSOCAgent, cfg: RunConfig, run_dir: str | Path, episodes: int = 8, video_steps: int = 300
 ) -> dict[str, str]:
     """Write the option visuals of a trained SSOC run into ``run_dir``:
 
