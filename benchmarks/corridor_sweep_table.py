@@ -16,9 +16,7 @@ import torch
 
 
 def main(root: Path) -> None:
-    print(
-        "| arm | seed | eval length (per start) | eval success | train length, last 20 episodes | options | wall-clock (s) |"
-    )
+    print("| arm | seed | eval length (per start) | eval success | train length, last 20 | options | wall-clock (s) |")
     print("|---|---:|---|---:|---:|---|---:|")
     for arm_dir in sorted(p for p in root.iterdir() if p.is_dir()):
         for run in sorted(arm_dir.glob("seed*")):
@@ -31,7 +29,8 @@ def main(root: Path) -> None:
             if arm_dir.name.startswith("ssoc"):
                 ck = torch.load(run / "checkpoint.pt", weights_only=True)
                 hist = json.loads(ck["agent"]["history"])
-                opts = f"{len(ck['agent']['options'])} ({', '.join(h['stop_reason'] + '@' + str(h['env_steps']) for h in hist) or 'option 1 in training'})"
+                done = ", ".join(f"{h['stop_reason']}@{h['env_steps']}" for h in hist) or "option 1 in training"
+                opts = f"{len(ck['agent']['options'])} ({done})"
             print(
                 f"| {arm_dir.name} | {run.name[4:]} | {ev['length_mean']:.1f} ({', '.join(map(str, lengths))}) | "
                 f"{ev.get('success_rate', float('nan')):.2f} | {train:.1f} | {opts} | {s['wall_time']:.0f} |"
