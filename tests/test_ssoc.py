@@ -3,7 +3,7 @@ import pytest
 import torch
 
 from conftest import tiny_config
-from ssoc.agents.ssoc import SSOCAgent, balanced_indices, bce_labels, nested_selection
+from ssoc.agents.ssoc import SSOCAgent, balanced_indices, bce_labels, nested_selection, termination_accuracy
 from ssoc.envs.factory import make_env
 from ssoc.trainer import Trainer, evaluate
 
@@ -49,6 +49,14 @@ def test_balanced_sampling():
     assert (y[idx] >= 0.5).sum() == 32 and (y[idx] < 0.5).sum() == 32
     only_neg = balanced_indices(np.zeros(10, np.float32), 8, np.random.default_rng(0))
     assert len(only_neg) == 8
+
+
+def test_termination_accuracy_plain_and_balanced():
+    y = np.array([1.0, 0.9, 0.8, 0.7, 0.0], np.float32)  # 4 termination states, 1 non-termination
+    p = np.array([0.9, 0.9, 0.9, 0.9, 0.9])  # "terminate" everywhere
+    acc = termination_accuracy(p, y)
+    assert acc["beta_accuracy"] == pytest.approx(0.8) and acc["beta_balanced_accuracy"] == pytest.approx(0.5)
+    assert acc["beta_positive_fraction"] == pytest.approx(0.8)
 
 
 def scripted_agent(**kw) -> SSOCAgent:

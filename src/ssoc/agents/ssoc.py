@@ -127,6 +127,21 @@ def bce_labels(length: int, failed: bool, gamma_beta: float) -> np.ndarray:
     return (gamma_beta ** (length - 1 - t)).astype(np.float32)
 
 
+def termination_accuracy(prob: np.ndarray, labels: np.ndarray, threshold: float = 0.5) -> dict[str, float]:
+    """Accuracy of beta~ = (prob > threshold) against y >= threshold, plain and balanced (the mean of the
+    accuracies on termination and on non-termination states: the held-out rollouts are mostly one class)."""
+    if len(labels) == 0:
+        return {"beta_accuracy": float("nan"), "beta_balanced_accuracy": float("nan"), "beta_states": 0}
+    pred, true = prob > threshold, labels >= threshold
+    per_class = [float((pred[true == c] == c).mean()) for c in (True, False) if (true == c).any()]
+    return {
+        "beta_accuracy": float((pred == true).mean()),
+        "beta_balanced_accuracy": float(np.mean(per_class)),
+        "beta_states": int(len(labels)),
+        "beta_positive_fraction": float(true.mean()),
+    }
+
+
 def balanced_indices(labels: np.ndarray, batch_size: int, rng: np.random.Generator, threshold: float = 0.5):
     """Indices with (as near as possible) equal numbers of likely-termination (y >= threshold) and
     non-termination states, sampled with replacement."""
@@ -338,7 +353,7 @@ class SSOCAgent:
             self._finish_option()
             last = self.history[-1]
             metrics["option_finished"] = float(last["option"])
-            for key in ("heldout_beta_accuracy", "final_alpha", "train_seconds"):
+            for key in ("heldout_beta_accuracy", "heldout_beta_balanced_accuracy", "final_alpha", "train_seconds"):
                 if isinstance(last.get(key), float | int):
                     metrics[key] = float(last[key])
         return metrics
@@ -474,18 +489,13 @@ class SSOCAgent:
     @torch.no_grad()
     def _accuracy(self, opt: Option, obs: list, acts: np.ndarray, y: np.ndarray) -> dict[str, float]:
         if len(y) == 0:
-            return {"beta_accuracy": float("nan"), "beta_states": 0}
+            return termination_accuracy(np.zeros(0), y, self.cfg.beta_threshold)
         preds = []
         for s in range(0, len(y), 256):
             idx = np.arange(s, min(s + 256, len(y)))
             preds.append(torch.sigmoid(opt.beta(self._stack(obs, idx), self._beta_input_action(acts, idx, opt))))
         p = torch.cat(preds).cpu().numpy()
-        th = self.cfg.beta_threshold
-        return {
-            "beta_accuracy": float(((p > th) == (y >= th)).mean()),
-            "beta_states": int(len(y)),
-            "beta_positive_fraction": float((y >= th).mean()),
-        }
+        return termination_accuracy(p, y, self.cfg.beta_threshold)
 
     def beta_accuracy(self) -> dict[str, float]:
         """Accuracy of beta~_{1..k} on fresh rollouts with options 1..k (held-out data)."""
@@ -519,6 +529,8 @@ class SSOCAgent:
             "bce_final_loss": float(np.mean(losses[-20:])) if losses else float("nan"),
             "heldout_beta_accuracy_before": before["beta_accuracy"],
             "heldout_beta_accuracy": after["beta_accuracy"],
+            "heldout_beta_balanced_accuracy_before": before["beta_balanced_accuracy"],
+            "heldout_beta_balanced_accuracy": after["beta_balanced_accuracy"],
         }
 
     # ------------------------------------------------------------------ logging
