@@ -98,6 +98,16 @@ def test_inter_option_reward_on_scripted_sequence():
     assert by_x[0.8] == (1.0, 1.0)
 
 
+def test_beta_td_data_covers_the_combined_policy():
+    agent = scripted_agent()
+    play(agent, [0.0, 0.6, 0.7, 0.2, 0.1, 0.8, 0.3])
+    assert len(agent.buffer) == 3  # the new option's SAC data: its own steps
+    assert len(agent.beta_buffer) == 6  # beta_{1,2}'s TD data: every step, frozen options' too
+    assert set(agent.buffers()) == {"replay", "beta_replay"}
+    only_new = scripted_agent(beta_td_on_all_steps=False)
+    assert only_new.beta_buffer is None and set(only_new.buffers()) == {"replay"}
+
+
 def test_ablation_without_plus_one():
     agent = scripted_agent(inter_option_reward=False)
     play(agent, [0.0, 0.6, 0.7, 0.2])

@@ -64,6 +64,7 @@ class RunConfig:
     option_max_steps: int = 200_000  # stop an option at this step budget even if alpha >= alpha_min
     inter_option_reward: bool = True  # the +1 of eq. (plus_one_reward); False = the paper's ablation
     handover_terminal: bool = True  # the +1 hand-over ends the new option's return (no bootstrap)
+    beta_td_on_all_steps: bool = True  # TD batches of beta_{1..k} from every transition, not only the new option's
     refit_first_beta: bool = False  # the corridor paper setting does not refit option 1's beta
     bce_rollout_transitions: int = 1000  # buffer D of Algorithm 1 (paper: at most 1000)
     bce_steps: int = 500

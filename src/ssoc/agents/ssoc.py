@@ -21,8 +21,14 @@ Training option k (Algorithm 1):
 * beta_{1..k} is learned like a Q-function, eq. (td_update): beta(s_t, a_t) <- r_beta + gamma_beta
   beta(s_{t+1}, a_{t+1}), r_beta = 1 when the episode ends in failure at s_{t+1} (terminated without
   ``info["success"]``: collision, wrong goal, crash), 0 otherwise; a_{t+1} is the action actually executed
-  at s_{t+1}. We regress with cross-entropy against the soft TD target (same fixed point as the squared
-  error through the sigmoid, better conditioned) and use a polyak target copy, as for the critics;
+  at s_{t+1}. beta_{1..k} estimates failure of options 1..k *together*, so (``beta_td_on_all_steps``, our
+  default) its TD batches come from every transition of the combined policy, also where a frozen option
+  acted; the new policy's SAC batches only from its own transitions. With the flag off, beta is trained only
+  where the new option acted (the pseudocode's single if-block): then beta_{1..k} never sees the states the
+  frozen options handle, and Algorithm 2 run on it before the BCE refit hands the newest option control almost
+  everywhere (observed on the corridor, docs/results.md). We regress with cross-entropy against the soft TD
+  target (same fixed point as the squared error through the sigmoid, better conditioned) and use a polyak
+  target copy, as for the critics;
 * the option is finished when alpha_k < alpha_min (or after ``option_max_steps`` steps, logged);
 * then trajectories are rolled out with options 1..k (Algorithm 2, sampled actions) into a buffer D of at
   most ``bce_rollout_transitions`` transitions, each labelled y_t = gamma_beta^(T-1-t) on a trajectory that
@@ -195,16 +201,26 @@ class SSOCAgent:
         beta_target = copy.deepcopy(beta).requires_grad_(False)
         return Option(learner, beta, beta_target, make_adam(beta.parameters(), lr=self.cfg.lr))
 
+    def _make_buffers(self) -> None:
+        """Algorithm 1: "Initialize replay buffer R" for every new option. ``buffer`` holds the new option's own
+        transitions (its SAC updates); with ``beta_td_on_all_steps`` and k > 1, ``beta_buffer`` holds every
+        transition of the combined policy for the TD updates of beta_{1..k} (for k = 1 both are the same)."""
+
+        def make(offset: int) -> ReplayBuffer:
+            return ReplayBuffer(
+                self.observation_space,
+                self.action_space,
+                self.cfg.buffer_size,
+                tail=self.cfg.buffer_tail,
+                seed=self.cfg.seed + 1000 * self.k + offset,
+            )
+
+        self.buffer = make(0)
+        self.beta_buffer = make(1) if (self.k > 1 and self.cfg.beta_td_on_all_steps) else None
+
     def _begin_option(self) -> None:
         self.options.append(self._make_option())
-        # Algorithm 1: "Initialize replay buffer R" for every new option.
-        self.buffer = ReplayBuffer(
-            self.observation_space,
-            self.action_space,
-            self.cfg.buffer_size,
-            tail=self.cfg.buffer_tail,
-            seed=self.cfg.seed + 1000 * self.k,
-        )
+        self._make_buffers()
         self.option_steps = self.option_updates = 0
         self._option_elapsed = 0.0
         self.option_start_time = time.perf_counter()
@@ -335,14 +351,19 @@ class SSOCAgent:
                 self._cached = nxt
         handover = bool(d.new_acts and self.k > 1 and nxt is not None and not nxt.new_acts)
         metrics: dict[str, float] = {}
+        r_opt = 1.0 if (handover and cfg.inter_option_reward) else float(reward)
+        done_opt = float(terminated or (handover and cfg.handover_terminal))
+        next_a = np.zeros(self._act_dim, np.float32) if nxt is None else self._action_vec(nxt.action)
+        extras = {"r_option": r_opt, "done_option": done_opt, "r_beta": r_beta}
+        extras.update({f"next_action_{j}": float(v) for j, v in enumerate(next_a)})
+        if self.beta_buffer is not None:
+            self.beta_buffer.add(obs, action, reward, next_obs, terminated, truncated, extras)
         if d.new_acts:
-            r_opt = 1.0 if (handover and cfg.inter_option_reward) else float(reward)
-            done_opt = float(terminated or (handover and cfg.handover_terminal))
-            next_a = np.zeros(self._act_dim, np.float32) if nxt is None else self._action_vec(nxt.action)
-            extras = {"r_option": r_opt, "done_option": done_opt, "r_beta": r_beta}
-            extras.update({f"next_action_{j}": float(v) for j, v in enumerate(next_a)})
             self.buffer.add(obs, action, reward, next_obs, terminated, truncated, extras)
-            if self.option_steps >= cfg.learning_starts and len(self.buffer) >= cfg.batch_size:
+            ready = len(self.buffer) >= cfg.batch_size and (
+                self.beta_buffer is None or len(self.beta_buffer) >= cfg.batch_size
+            )
+            if self.option_steps >= cfg.learning_starts and ready:
                 for _ in range(cfg.gradient_steps):
                     metrics = self._update()
                 metrics["handover"] = float(handover)
@@ -372,7 +393,10 @@ class SSOCAgent:
         ex = b["extras"]
         m = opt.learner.update(b, reward=ex["r_option"].float(), terminal=ex["done_option"].float())
         m.pop("td_error", None)
-        # eq. (td_update): beta(s, a) <- r_beta + gamma_beta * beta'(s', a')
+        # eq. (td_update): beta(s, a) <- r_beta + gamma_beta * beta'(s', a'), on the combined policy's transitions
+        if self.beta_buffer is not None:
+            b = batch_to_tensors(self.beta_buffer.sample(cfg.batch_size), self.observation_space, self.device)
+            ex = b["extras"]
         next_a = torch.stack([ex[f"next_action_{j}"] for j in range(self._act_dim)], dim=1).float()
         a = b["action"]
         if self.discrete:
@@ -594,10 +618,13 @@ class SSOCAgent:
         self.stop_reason = sd["stop_reason"] or None
         self.history = json.loads(sd["history"])
         self.rng.bit_generator.state = json.loads(sd["rng"])
-        # the buffer of the option in training is restored by the trainer through buffers()
+        self._make_buffers()  # the buffers of the option in training; the trainer restores them via buffers()
 
     def buffers(self) -> dict[str, ReplayBuffer]:
-        return {"replay": self.buffer}
+        out = {"replay": self.buffer}
+        if self.beta_buffer is not None:
+            out["beta_replay"] = self.beta_buffer
+        return out
 
     def close(self) -> None:
         if self._rollout_env is not None:
