@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from ssoc.config import RunConfig
+from ssoc.trainer import Trainer
 
 
 @pytest.fixture(autouse=True)
@@ -35,3 +36,18 @@ def tiny_config(**overrides) -> RunConfig:
     )
     base.update(overrides)
     return RunConfig.from_dict(base)
+
+
+def full_and_resumed(cfg: RunConfig, tmp_path, stop_after: int) -> tuple[Trainer, Trainer]:  # noqa: ANN001
+    """Train ``cfg`` once uninterrupted (``tmp_path/full``) and once interrupted after ``stop_after`` steps and
+    resumed from its last checkpoint (``tmp_path/cut``); both trainers are returned closed."""
+    full = Trainer(cfg, tmp_path / "full", progress=False)
+    full.train()
+    full.close()
+    cut = Trainer(cfg, tmp_path / "cut", progress=False)
+    cut.train(stop_after=stop_after)
+    cut.close()
+    resumed = Trainer(cfg, tmp_path / "cut", resume=True, progress=False)
+    resumed.train()
+    resumed.close()
+    return full, resumed

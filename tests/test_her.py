@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import tiny_config
+from conftest import full_and_resumed, tiny_config
 from ssoc.agents.her import GoalSpec, HERAgent, Step, goal_spec_from_config, relabel_episode
 from ssoc.errors import UserError
-from ssoc.trainer import Trainer, evaluate
+from ssoc.trainer import evaluate
 
 
 class GoalLine(gym.Env):
@@ -177,17 +177,9 @@ def test_prioritized_replay_is_wired():
 
 def test_her_train_eval_resume_round_trip(tmp_path):
     cfg = tiny_config(env="ssoc-test/GoalLine-v0", algo="sac-her", steps=300, learning_starts=50, checkpoint_every=50)
-    full = Trainer(cfg, tmp_path / "full", progress=False)
-    full.train()
-    full.close()
+    full, resumed = full_and_resumed(cfg, tmp_path, stop_after=170)
     assert full.agent.relabelled_episodes > 0
     assert evaluate(full.agent, cfg, 2)["episodes"] == 2
-    cut = Trainer(cfg, tmp_path / "cut", progress=False)
-    cut.train(stop_after=170)
-    cut.close()
-    resumed = Trainer(cfg, tmp_path / "cut", resume=True, progress=False)
-    resumed.train()
-    resumed.close()
     a, b = full.agent.learner.state_dict(), resumed.agent.learner.state_dict()
     for k in a:
         assert torch.equal(a[k], b[k]), k

@@ -3,12 +3,12 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import tiny_config
+from conftest import full_and_resumed, tiny_config
 from ssoc.agents.sac import SACConfig
 from ssoc.agents.soc import OPTION_KEY, SOCAgent, SOCLearner, termination_loss
 from ssoc.envs.factory import make_env
 from ssoc.nets import EncoderConfig
-from ssoc.trainer import Trainer, evaluate
+from ssoc.trainer import evaluate
 
 OBS = gym.spaces.Box(-1, 1, (3,), np.float32)
 BOX = gym.spaces.Box(-2, 2, (1,), np.float32)
@@ -170,19 +170,10 @@ def test_call_and_return_execution(monkeypatch):
 
 def test_soc_train_eval_resume_round_trip(tmp_path):
     cfg = tiny_config(algo="soc", max_options=2, steps=300, learning_starts=50, checkpoint_every=50)
-    full = Trainer(cfg, tmp_path / "full", progress=False)
-    full.train()
-    full.close()
+    full, resumed = full_and_resumed(cfg, tmp_path, stop_after=170)
     assert full.agent.learner.updates > 0
     res = evaluate(full.agent, cfg, 2)
     assert all("option_fraction" in r for r in res["per_episode"])
-
-    cut = Trainer(cfg, tmp_path / "cut", progress=False)
-    cut.train(stop_after=170)
-    cut.close()
-    resumed = Trainer(cfg, tmp_path / "cut", resume=True, progress=False)
-    resumed.train()
-    resumed.close()
     a, b = full.agent.learner.state_dict(), resumed.agent.learner.state_dict()
     for k in a:
         assert torch.equal(a[k], b[k]), k
