@@ -52,6 +52,10 @@ def test_train_eval_roundtrip_and_bad_checkpoint(tmp_path, capsys):
     res = json.loads((out / "eval.json").read_text())
     assert res["episodes"] == 2 and len(res["per_episode"]) == 2 and "return_std" in res
     assert main(["train", "--resume", str(out), "--steps", "80", "--no-progress"]) == 0
+    info = json.loads((out / "config.json").read_text())
+    assert info["config"]["steps"] == 80  # config.json follows the new budget
+    assert [(r["step"], r["steps"]) for r in info["resumes"]] == [(60, 80)]
+    assert json.loads((out / "summary.json").read_text())["steps"] == 80
     (out / "checkpoint.pt").write_bytes(b"\x00truncated")
     capsys.readouterr()
     assert main(["eval", str(out)]) == 2

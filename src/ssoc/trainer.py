@@ -230,6 +230,7 @@ class Trainer:
         if resume:
             self._load(load_checkpoint(self.ckpt_path, cfg.device))
             resume_step = self.step
+            self._record_resume()
         else:
             if self.ckpt_path.exists():
                 raise UserError(f"{self.run_dir} already holds a run: use --resume, or another --out")
@@ -237,6 +238,21 @@ class Trainer:
             write_json_atomic(self.run_dir / "config.json", {"config": cfg.to_dict(), "seed": cfg.seed, **run_info()})
         extra = list(self.agent.episode_info().keys())
         self.logger = RunLogger(self.run_dir, resume_step, extra)
+
+    def _record_resume(self) -> None:
+        """Keep config.json true after a resume that changed the budget or device: the config is rewritten and
+        the resume (step, new steps, command, commit) appended to its ``resumes`` list."""
+        path = self.run_dir / "config.json"
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError):
+            return  # load_run_config already vetted it; a vanished file is not ours to recreate
+        data["config"] = self.cfg.to_dict()
+        info = run_info()
+        entry = {"step": self.step, "steps": self.cfg.steps, "device": self.cfg.device}
+        entry.update({key: info[key] for key in ("git_commit", "command", "host")})
+        data.setdefault("resumes", []).append(entry)
+        write_json_atomic(path, data)
 
     # ------------------------------------------------------------------ checkpoints
     def _state(self) -> dict:
