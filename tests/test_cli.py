@@ -33,6 +33,7 @@ def test_unknown_env_exits_2_and_writes_nothing(tmp_path, capsys):
         (["--preset", "pendulum", "--set", "no_such_field=1"], "unknown config field(s): no_such_field"),
         (["--preset", "pendulum", "--set", "lr=fast"], "bad value for lr"),
         (["--preset", "pendulum", "--set", "lr"], "--set expects FIELD=VALUE"),
+        (["--preset", "pendulum", "--set", "bce_success_label=discounted"], "expected one of zero | drop"),
         (["--preset", "pendulum", "--algo", "sac-discrete"], "continuous actions: use --algo sac"),
         (["--preset", "pendulum", "--algo", "dqn"], "unknown algorithm 'dqn'"),
     ],

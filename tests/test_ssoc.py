@@ -108,6 +108,44 @@ def test_beta_td_data_covers_the_combined_policy():
     assert only_new.beta_buffer is None and set(only_new.buffers()) == {"replay"}
 
 
+def _beta_target_actions(next_action_mode: str, next_new_acts: float) -> torch.Tensor:
+    """The a_{t+1} that beta's TD target sees, for a buffer of one transition whose stored next action is -0.9
+    and whose current policy would now answer 0.5."""
+    cfg = tiny_config(algo="ssoc", max_options=2, learning_starts=0, batch_size=4, beta_td_next_action=next_action_mode)
+    env = make_env(cfg.env)
+    agent = SSOCAgent(env.observation_space, env.action_space, cfg)
+    opt = agent.current
+    extras = {"r_option": 0.0, "done_option": 0.0, "r_beta": 0.0, "next_action_0": -0.9}
+    if next_action_mode == "policy":
+        extras["next_new_acts"] = next_new_acts
+    obs = np.array([0.1, 1.0], np.float32)
+    for _ in range(4):
+        agent.buffer.add(obs, np.array([0.2], np.float32), 0.0, obs, False, False, extras)
+    opt.learner.act_tensor = lambda o, deterministic=False: torch.full((len(next(iter(o.values()))), 1), 0.5)
+    seen = []
+    forward = opt.beta_target.forward
+    opt.beta_target.forward = lambda o, a: (seen.append(a.clone()), forward(o, a))[1]
+    agent._update()
+    return seen[0]
+
+
+def test_beta_td_target_draws_the_new_options_next_action_afresh():
+    assert torch.allclose(_beta_target_actions("policy", 1.0), torch.full((4, 1), 0.5))  # pi_k acts at s': now
+    assert torch.allclose(_beta_target_actions("policy", 0.0), torch.full((4, 1), -0.9))  # a frozen option: stored
+    assert torch.allclose(_beta_target_actions("stored", 1.0), torch.full((4, 1), -0.9))
+
+
+def test_next_decision_flag_is_recorded():
+    agent = scripted_agent()
+    play(agent, [0.0, 0.6, 0.7, 0.2, 0.1, 0.8, 0.3])
+    flags = {}
+    while len(flags) < 6:  # sampling is with replacement: draw until every transition was seen
+        b = agent.beta_buffer.sample(6)
+        flags.update({round(float(o[0]), 1): f for o, f in zip(b.obs, b.extras["next_new_acts"], strict=True)})
+    # the new option decides at s_{t+1} exactly where the frozen option fails (x > 0.5)
+    assert flags == {0.0: 1.0, 0.6: 1.0, 0.7: 0.0, 0.2: 0.0, 0.1: 1.0, 0.8: 0.0}
+
+
 def test_ablation_without_plus_one():
     agent = scripted_agent(inter_option_reward=False)
     play(agent, [0.0, 0.6, 0.7, 0.2])

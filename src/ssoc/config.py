@@ -6,7 +6,7 @@ import dataclasses
 import json
 import typing
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 from ssoc.agents.sac import SACConfig
 from ssoc.errors import UserError
@@ -65,11 +65,14 @@ class RunConfig:
     inter_option_reward: bool = True  # the +1 of eq. (plus_one_reward); False = the paper's ablation
     handover_terminal: bool = True  # the +1 hand-over ends the new option's return (no bootstrap)
     beta_td_on_all_steps: bool = True  # TD batches of beta_{1..k} from every transition, not only the new option's
+    # a_{t+1} in beta's TD target where the new option acts at s_{t+1}: "policy" = drawn from pi_k at update time
+    # (like a SAC critic target), "stored" = the action executed then (evaluates an older pi_k)
+    beta_td_next_action: Literal["policy", "stored"] = "policy"
     refit_first_beta: bool = False  # the corridor paper setting does not refit option 1's beta
     bce_rollout_transitions: int = 1000  # buffer D of Algorithm 1 (paper: at most 1000)
     bce_steps: int = 500
     bce_batch_size: int = 64
-    bce_success_label: str = "zero"  # label of states in successful/truncated rollouts: zero | discounted
+    bce_success_label: Literal["zero", "drop"] = "zero"  # successful/truncated rollouts: label 0, or left out
     t_min: int = 0  # minimum steps an option runs before switching (goal tasks: 16)
     goal_terminations: bool = False  # wrong-goal = termination, correct goal = non-termination for beta
     # Soft Option Critic baseline (algo soc; the number of options is max_options)
@@ -140,6 +143,10 @@ def _coerce(name: str, value: Any) -> Any:
     """Turn a preset/CLI value into the field's type; strings are parsed (``1e4``, ``true``, ``[5,3,2]``)."""
     tp = _FIELD_TYPES[name]
     args = typing.get_args(tp)
+    if typing.get_origin(tp) is Literal:
+        if value not in args:
+            raise ConfigError(f"bad value for {name}: {value!r} (expected one of {' | '.join(map(str, args))})")
+        return value
     optional = type(None) in args
     base = next((a for a in args if a is not type(None)), tp) if args and optional else tp
     if isinstance(value, str):

@@ -21,6 +21,7 @@ import csv
 import json
 import math
 import random
+import sys
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -33,7 +34,7 @@ import torch
 from ssoc.agents import make_agent
 from ssoc.agents.base import Agent
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic
-from ssoc.config import RunConfig
+from ssoc.config import RunConfig, field_names
 from ssoc.envs.factory import make_env
 from ssoc.errors import UserError
 from ssoc.runinfo import run_info
@@ -134,9 +135,14 @@ def load_run_config(run_dir: Path) -> RunConfig:
         raise UserError(f"{run_dir} is not a run directory (no config.json)")
     try:
         data = json.loads(path.read_text())
-        return RunConfig.from_dict(data["config"])
+        cfg = RunConfig.from_dict(data["config"])
     except (json.JSONDecodeError, KeyError, TypeError) as e:
         raise UserError(f"unreadable {path}: {e}") from e
+    missing = sorted(set(field_names()) - set(data["config"]))
+    if missing:
+        print(f"warning: {path} predates config field(s) {', '.join(missing)}: they take today's defaults",
+              file=sys.stderr)  # fmt: skip
+    return cfg
 
 
 def evaluate(

@@ -18,23 +18,26 @@ Training option k (Algorithm 1):
   t+1 (beta~_{1..k-1}(s_{t+1}, a_{t+1}) = 0), else the environment reward. We end the new option's return at
   such a hand-over (``handover_terminal``: its critic does not bootstrap past it), the natural reading of
   "steer back into states that earlier options handle". ``inter_option_reward=False`` is the ablation;
-* beta_{1..k} is learned like a Q-function, eq. (td_update): beta(s_t, a_t) <- r_beta + gamma_beta
-  beta(s_{t+1}, a_{t+1}), r_beta = 1 when the episode ends in failure at s_{t+1} (terminated without
-  ``info["success"]``: collision, wrong goal, crash), 0 otherwise; a_{t+1} is the action actually executed
-  at s_{t+1}. beta_{1..k} estimates failure of options 1..k *together*, so (``beta_td_on_all_steps``, our
-  default) its TD batches come from every transition of the combined policy, also where a frozen option
-  acted; the new policy's SAC batches only from its own transitions. With the flag off, beta is trained only
-  where the new option acted (the pseudocode's single if-block): then beta_{1..k} never sees the states the
-  frozen options handle, and Algorithm 2 run on it before the BCE refit hands the newest option control almost
-  everywhere (observed on the corridor, docs/results.md). We regress with cross-entropy against the soft TD
-  target (same fixed point as the squared error through the sigmoid, better conditioned) and use a polyak
-  target copy, as for the critics;
+* beta_{1..k} is learned like a Q-function, eq. (td_update): beta(s_t, a_t) <- r_beta + gamma_beta beta(s_{t+1},
+  a_{t+1}), r_beta = 1 when the episode ends in failure at s_{t+1} (terminated without ``info["success"]``:
+  collision, wrong goal, crash), 0 otherwise. "Trained like a standard Q-value function": where the new option
+  acts at s_{t+1}, a_{t+1} is drawn from the current pi_k at update time, as in a SAC critic target
+  (``beta_td_next_action="policy"``); where a frozen option acts, a_{t+1} is the stored action (frozen policies
+  do not change). ``"stored"`` uses the executed action everywhere, which makes beta estimate the failures of
+  the older, more random pi_k that filled the buffer. beta_{1..k} estimates failure of options 1..k *together*,
+  so (``beta_td_on_all_steps``, our default) its TD batches come from every transition of the combined policy,
+  also where a frozen option acted; the new policy's SAC batches only from its own transitions. With the flag
+  off, beta is trained only where the new option acted (the pseudocode's single if-block): then beta_{1..k}
+  never sees the states the frozen options handle, and Algorithm 2 run on it before the BCE refit hands the
+  newest option control almost everywhere (observed on the corridor, docs/results.md). We regress with
+  cross-entropy against the soft TD target (same fixed point as the squared error through the sigmoid, better
+  conditioned) and use a polyak target copy, as for the critics;
 * the option is finished when alpha_k < alpha_min (or after ``option_max_steps`` steps, logged);
 * then trajectories are rolled out with options 1..k (Algorithm 2, sampled actions) into a buffer D of at
   most ``bce_rollout_transitions`` transitions, each labelled y_t = gamma_beta^(T-1-t) on a trajectory that
   fails after its action at step T-1 (so the failing action has y = 1, the TD solution for a fixed policy;
   the paper writes gamma_beta^(T-t) with T the index of the last state), and 0 on trajectories that succeed
-  or are truncated (``bce_truncated_label="drop"`` leaves truncated ones out), and beta_{1..k} is refit by
+  or are truncated (``bce_success_label="drop"`` leaves truncated ones out), and beta_{1..k} is refit by
   binary cross-entropy, eq. (bce_loss), on batches with equal numbers of likely-termination (y >= 0.5) and
   non-termination states. ``refit_first_beta=False`` (corridor) skips this for option 1, as in the paper.
 
@@ -355,6 +358,9 @@ class SSOCAgent:
         done_opt = float(terminated or (handover and cfg.handover_terminal))
         next_a = np.zeros(self._act_dim, np.float32) if nxt is None else self._action_vec(nxt.action)
         extras = {"r_option": r_opt, "done_option": done_opt, "r_beta": r_beta}
+        if cfg.beta_td_next_action == "policy":
+            # whether pi_k decides at s_{t+1}: fixed by the frozen options, so it stays valid in replay
+            extras["next_new_acts"] = float(nxt is not None and nxt.new_acts)
         extras.update({f"next_action_{j}": float(v) for j, v in enumerate(next_a)})
         if self.beta_buffer is not None:
             self.beta_buffer.add(obs, action, reward, next_obs, terminated, truncated, extras)
@@ -398,6 +404,13 @@ class SSOCAgent:
             b = batch_to_tensors(self.beta_buffer.sample(cfg.batch_size), self.observation_space, self.device)
             ex = b["extras"]
         next_a = torch.stack([ex[f"next_action_{j}"] for j in range(self._act_dim)], dim=1).float()
+        if cfg.beta_td_next_action == "policy" and "next_new_acts" in ex:
+            # a_{t+1} ~ pi_k(s_{t+1}) now, as in a SAC critic target, where pi_k acts at s_{t+1}: the stored
+            # action came from an older, more random pi_k, and beta would estimate that policy's failures.
+            # The frozen options' stored actions are still theirs.
+            with torch.no_grad():
+                fresh = opt.learner.act_tensor(b["next_obs"], deterministic=False).float().view(len(next_a), -1)
+            next_a = torch.where(ex["next_new_acts"].view(-1, 1) > 0.5, fresh, next_a)
         a = b["action"]
         if self.discrete:
             next_a = next_a[:, 0].long()
