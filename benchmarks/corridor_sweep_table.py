@@ -1,7 +1,9 @@
 """Per-seed table of a corridor sweep (OUT/<arm>/seed<N>): final evaluation length and success, the training
-episode length over the last 20 episodes, wall-clock, and for SSOC how many options were finished and why.
+episode length over the last 20 episodes, wall-clock, and for SSOC how many options were finished and why, the
+share of evaluation steps each option acted, and beta_1's balanced held-out accuracy when option 1 finished
+(after its BCE refit where there was one).
 
-    .venv/bin/python benchmarks/corridor_sweep_table.py runs/corridor-sweep
+    .venv/bin/python benchmarks/corridor_sweep_table.py runs/corridor-sweep [more sweep roots]
 """
 
 from __future__ import annotations
@@ -15,27 +17,42 @@ import numpy as np
 import torch
 
 
-def main(root: Path) -> None:
-    print("| arm | seed | eval length (per start) | eval success | train length, last 20 | options | wall-clock (s) |")
-    print("|---|---:|---|---:|---:|---|---:|")
+def main(roots: list[Path]) -> None:
+    print(
+        "| arm | seed | eval length (per start) | eval success | train length, last 20 | options"
+        " | eval steps per option | beta_1 balanced acc. | wall-clock (s) |"
+    )
+    print("|---|---:|---|---:|---:|---|---|---:|---:|")
+    for root in roots:
+        table(root)
+
+
+def table(root: Path) -> None:
     for arm_dir in sorted(p for p in root.iterdir() if p.is_dir()):
-        for run in sorted(arm_dir.glob("seed*")):
+        for run in sorted(p for p in arm_dir.glob("seed*") if p.is_dir()):
             s = json.loads((run / "summary.json").read_text())
             ev = s["final_eval"]
             lengths = sorted({r["length"] for r in ev["per_episode"]})
             rows = list(csv.DictReader((run / "episodes.csv").open()))
             train = np.mean([float(r["length"]) for r in rows[-20:]])
-            opts = "-"
+            opts = share = acc = "-"
+            fractions = [r.get("option_fraction") for r in ev["per_episode"]]
+            if all(fractions):
+                steps = np.sum(fractions, axis=0)
+                share = " / ".join(f"{x / steps.sum():.0%}" for x in steps)
             if arm_dir.name.startswith("ssoc"):
                 ck = torch.load(run / "checkpoint.pt", weights_only=True)
                 hist = json.loads(ck["agent"]["history"])
                 done = ", ".join(f"{h['stop_reason']}@{h['env_steps']}" for h in hist) or "option 1 in training"
                 opts = f"{len(ck['agent']['options'])} ({done})"
+                if hist and "heldout_beta_balanced_accuracy" in hist[0]:
+                    acc = f"{hist[0]['heldout_beta_balanced_accuracy']:.2f}"
             print(
                 f"| {arm_dir.name} | {run.name[4:]} | {ev['length_mean']:.1f} ({', '.join(map(str, lengths))}) | "
-                f"{ev.get('success_rate', float('nan')):.2f} | {train:.1f} | {opts} | {s['wall_time']:.0f} |"
+                f"{ev.get('success_rate', float('nan')):.2f} | {train:.1f} | {opts} | {share} | {acc} | "
+                f"{s['wall_time']:.0f} |"
             )
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1] if len(sys.argv) > 1 else "runs/corridor-sweep"))
+    main([Path(a) for a in sys.argv[1:]] or [Path("runs/corridor-sweep")])
