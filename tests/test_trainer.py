@@ -104,3 +104,19 @@ def test_load_agent_for_eval(tmp_path):
     a = agent.act(obs, explore=False)
     assert env.action_space.contains(a)
     env.close()
+
+
+def test_old_config_json_resumes_with_the_behaviour_it_had(tmp_path, capsys):
+    from ssoc.trainer import load_run_config
+
+    run(tmp_path, "run", algo="ssoc", steps=60)
+    path = tmp_path / "run" / "config.json"
+    info = json.loads(path.read_text())
+    assert info["config"]["beta_td_next_action"] == "policy"  # today's default
+    del info["config"]["beta_td_next_action"], info["config"]["t_min"]
+    path.write_text(json.dumps(info))
+    cfg = load_run_config(tmp_path / "run")
+    assert cfg.beta_td_next_action == "stored"  # a run made before the field existed used the stored action
+    assert cfg.t_min == 0  # no legacy value: today's default
+    err = capsys.readouterr().err
+    assert "beta_td_next_action='stored' (as when the run was made)" in err and "t_min" in err

@@ -134,6 +134,10 @@ class RunConfig:
 
 _FIELD_TYPES = typing.get_type_hints(RunConfig)
 
+# Fields added after runs existed, with the behaviour those older runs had: a config.json that lacks the field
+# resumes with this value rather than today's default (see ssoc.trainer.load_run_config).
+LEGACY_VALUES: dict[str, Any] = {"beta_td_on_all_steps": False, "beta_td_next_action": "stored"}
+
 
 def field_names() -> list[str]:
     return [f.name for f in dataclasses.fields(RunConfig)]

@@ -34,7 +34,7 @@ import torch
 from ssoc.agents import make_agent
 from ssoc.agents.base import Agent
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic
-from ssoc.config import RunConfig, field_names
+from ssoc.config import LEGACY_VALUES, RunConfig, field_names
 from ssoc.envs.factory import make_env
 from ssoc.errors import UserError
 from ssoc.runinfo import run_info
@@ -135,13 +135,15 @@ def load_run_config(run_dir: Path) -> RunConfig:
         raise UserError(f"{run_dir} is not a run directory (no config.json)")
     try:
         data = json.loads(path.read_text())
-        cfg = RunConfig.from_dict(data["config"])
+        stored = dict(data["config"])
+        missing = sorted(set(field_names()) - set(stored))
+        legacy = {k: LEGACY_VALUES[k] for k in missing if k in LEGACY_VALUES}
+        cfg = RunConfig.from_dict({**stored, **legacy})
     except (json.JSONDecodeError, KeyError, TypeError) as e:
         raise UserError(f"unreadable {path}: {e}") from e
-    missing = sorted(set(field_names()) - set(data["config"]))
     if missing:
-        print(f"warning: {path} predates config field(s) {', '.join(missing)}: they take today's defaults",
-              file=sys.stderr)  # fmt: skip
+        told = ", ".join(f"{k}={legacy[k]!r} (as when the run was made)" if k in legacy else k for k in missing)
+        print(f"warning: {path} predates config field(s) {told}; the others take today's defaults", file=sys.stderr)
     return cfg
 
 
