@@ -38,7 +38,8 @@ def table(root: Path) -> None:
             opts = share = acc = "-"
             fractions = [r.get("option_fraction") for r in ev["per_episode"]]
             if all(fractions):
-                steps = np.sum(fractions, axis=0)
+                n = max(len(f) for f in fractions)  # an option that never acted may be missing at the end
+                steps = np.sum([list(f) + [0] * (n - len(f)) for f in fractions], axis=0)
                 share = " / ".join(f"{x / steps.sum():.0%}" for x in steps)
             if arm_dir.name.startswith("ssoc"):
                 ck = torch.load(run / "checkpoint.pt", weights_only=True)
