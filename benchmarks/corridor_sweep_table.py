@@ -49,7 +49,8 @@ def table(root: Path) -> None:
                 if hist and "heldout_beta_balanced_accuracy" in hist[0]:
                     acc = f"{hist[0]['heldout_beta_balanced_accuracy']:.2f}"
             print(
-                f"| {root.name}/{arm_dir.name} | {run.name[4:]} | {ev['length_mean']:.1f} ({', '.join(map(str, lengths))}) | "
+                f"| {root.name}/{arm_dir.name} | {run.name[4:]} | "
+                f"{ev['length_mean']:.1f} ({', '.join(map(str, lengths))}) | "
                 f"{ev.get('success_rate', float('nan')):.2f} | {train:.1f} | {opts} | {share} | {acc} | "
                 f"{s['wall_time']:.0f} |"
             )
