@@ -80,3 +80,17 @@ def test_console_script_exit_code(tmp_path):
         capture_output=True, text=True,
     )  # fmt: skip
     assert r.returncode == 2 and "unknown preset" in r.stderr
+
+
+def test_demo_again_resumes_with_its_own_config(tmp_path, capsys):
+    out = tmp_path / "demo"
+    small = ["--set", "steps=80", "--set", "learning_starts=20", "--set", "batch_size=8", "--set", "eval_episodes=1",
+             "--set", "threads=1", "--set", "option_max_steps=30", "--set", "bce_rollout_transitions=40",
+             "--set", "bce_steps=5"]  # fmt: skip
+    assert main(["demo", "--out", str(out), "--no-progress", *small]) == 0
+    assert main(["demo", "--out", str(out), "--no-progress"]) == 0  # not the demo preset's full budget
+    info = json.loads((out / "config.json").read_text())
+    assert info["config"]["steps"] == 80 and [r["step"] for r in info["resumes"]] == [80]
+    capsys.readouterr()
+    assert main(["demo", "--out", str(out), "--no-progress", "--set", "steps=90"]) == 2
+    assert "resumes with its own config.json" in capsys.readouterr().err

@@ -237,10 +237,16 @@ def cmd_eval(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from ssoc.config import parse_set_args
     from ssoc.presets import build_config
-    from ssoc.trainer import Trainer, evaluate, load_agent, write_json_atomic
+    from ssoc.trainer import Trainer, evaluate, load_agent, load_run_config, write_json_atomic
 
-    cfg = build_config(args.preset, parse_set_args(args.set))
     resume = (args.out / "checkpoint.pt").exists()
+    if resume:  # an existing demo run continues with its own config.json, as `ssoc train --resume` does
+        if args.set:
+            raise UserError(f"{args.out} holds a demo run, which resumes with its own config.json: --set needs "
+                            "another --out")  # fmt: skip
+        cfg = load_run_config(args.out)
+    else:
+        cfg = build_config(args.preset, parse_set_args(args.set))
     trainer = Trainer(cfg, args.out, resume=resume, progress=not args.no_progress)
     try:
         trainer.train()

@@ -72,7 +72,7 @@ class RunConfig:
     bce_rollout_transitions: int = 1000  # buffer D of Algorithm 1 (paper: at most 1000)
     bce_steps: int = 500
     bce_batch_size: int = 64
-    bce_success_label: Literal["zero", "drop"] = "zero"  # successful/truncated rollouts: label 0, or left out
+    bce_success_label: Literal["zero", "drop"] = "zero"  # truncated rollouts: label 0, or left out ("drop")
     t_min: int = 0  # minimum steps an option runs before switching (goal tasks: 16)
     goal_terminations: bool = False  # wrong-goal = termination, correct goal = non-termination for beta
     # Soft Option Critic baseline (algo soc; the number of options is max_options)

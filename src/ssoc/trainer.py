@@ -20,6 +20,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import random
 import sys
 import time
@@ -124,8 +125,13 @@ def _truncate_csv(path: Path, step: int) -> None:
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2, default=str) + "\n")
+    """Write JSON so that ``path`` holds either the old or the new text, whatever happens (config.json is
+    rewritten on every resume, and a run cannot resume without it)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("w") as f:
+        f.write(json.dumps(obj, indent=2, default=str) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
     tmp.replace(path)
 
 
@@ -248,8 +254,8 @@ class Trainer:
         self.logger = RunLogger(self.run_dir, resume_step, extra)
 
     def _record_resume(self) -> None:
-        """Keep config.json true after a resume that changed the budget or device: the config is rewritten and
-        the resume (step, new steps, command, commit) appended to its ``resumes`` list."""
+        """Keep config.json true across resumes (which may change the budget or device): the config is
+        rewritten and each resume (step, steps, device, command, commit) appended to its ``resumes`` list."""
         path = self.run_dir / "config.json"
         try:
             data = json.loads(path.read_text())
