@@ -20,7 +20,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 import random
 import sys
 import time
@@ -34,7 +33,7 @@ import torch
 
 from ssoc.agents import make_agent
 from ssoc.agents.base import Agent
-from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic
+from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic, write_atomic
 from ssoc.config import LEGACY_VALUES, RunConfig, field_names
 from ssoc.envs.factory import make_env
 from ssoc.errors import UserError
@@ -127,12 +126,8 @@ def _truncate_csv(path: Path, step: int) -> None:
 def write_json_atomic(path: Path, obj: Any) -> None:
     """Write JSON so that ``path`` holds either the old or the new text, whatever happens (config.json is
     rewritten on every resume, and a run cannot resume without it)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with tmp.open("w") as f:
-        f.write(json.dumps(obj, indent=2, default=str) + "\n")
-        f.flush()
-        os.fsync(f.fileno())
-    tmp.replace(path)
+    text = json.dumps(obj, indent=2, default=str) + "\n"
+    write_atomic(path, lambda f: f.write(text.encode()))
 
 
 def load_run_config(run_dir: Path) -> RunConfig:
