@@ -20,8 +20,6 @@ import platform
 import tempfile
 from pathlib import Path
 
-import torch
-
 from ssoc.presets import build_config
 from ssoc.runinfo import versions
 from ssoc.trainer import Trainer
@@ -57,7 +55,7 @@ def main() -> None:
     print(json.dumps({
         "preset": args.preset, "algo": cfg.algo, "env": cfg.env, "device": args.device, "threads": args.threads,
         "timed_steps": s1 - s0, "seconds": round(t1 - t0, 2), "env_steps_per_s": round((s1 - s0) / (t1 - t0), 2),
-        "torch": torch.__version__, "machine": platform.processor() or platform.machine(), "versions": versions(),
+        "machine": platform.processor() or platform.machine(), "versions": versions(),
     }))  # fmt: skip
 
 

@@ -14,7 +14,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import torch
+
+from ssoc.checkpoint import load_checkpoint
 
 
 def main(roots: list[Path]) -> None:
@@ -42,7 +43,7 @@ def table(root: Path) -> None:
                 steps = np.sum([list(f) + [0] * (n - len(f)) for f in fractions], axis=0)
                 share = " / ".join(f"{x / steps.sum():.0%}" for x in steps)
             if arm_dir.name.startswith("ssoc"):
-                ck = torch.load(run / "checkpoint.pt", weights_only=True)
+                ck = load_checkpoint(run / "checkpoint.pt")
                 hist = json.loads(ck["agent"]["history"])
                 done = ", ".join(f"{h['stop_reason']}@{h['env_steps']}" for h in hist) or "option 1 in training"
                 opts = f"{len(ck['agent']['options'])} ({done})"
