@@ -404,7 +404,7 @@ class SSOCAgent:
             b = batch_to_tensors(self.beta_buffer.sample(cfg.batch_size), self.observation_space, self.device)
             ex = b["extras"]
         next_a = torch.stack([ex[f"next_action_{j}"] for j in range(self._act_dim)], dim=1).float()
-        if cfg.beta_td_next_action == "policy" and "next_new_acts" in ex:
+        if cfg.beta_td_next_action == "policy":  # the replay then holds next_new_acts (observe)
             # a_{t+1} ~ pi_k(s_{t+1}) now, as in a SAC critic target, where pi_k acts at s_{t+1}: the stored
             # action came from an older, more random pi_k, and beta would estimate that policy's failures.
             # The frozen options' stored actions are still theirs.
