@@ -51,6 +51,9 @@ def test_train_eval_roundtrip_and_bad_checkpoint(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out.splitlines()[0])["steps"] == 60
     assert main(["eval", str(out), "--episodes", "2"]) == 0
     res = json.loads((out / "eval.json").read_text())
+    capsys.readouterr()
+    assert main(["eval", str(out), "--option-figures"]) == 2
+    assert "--option-figures needs an SSOC run" in capsys.readouterr().err
     assert res["episodes"] == 2 and len(res["per_episode"]) == 2 and "return_std" in res
     assert main(["train", "--resume", str(out), "--steps", "80", "--no-progress"]) == 0
     info = json.loads((out / "config.json").read_text())
@@ -94,3 +97,10 @@ def test_demo_again_resumes_with_its_own_config(tmp_path, capsys):
     capsys.readouterr()
     assert main(["demo", "--out", str(out), "--no-progress", "--set", "steps=90"]) == 2
     assert "resumes with its own config.json" in capsys.readouterr().err
+    # `ssoc eval --option-figures` writes the option visuals of any SSOC run, as the demo does
+    figures = ("options.json", "option_map.png", "options.mp4")
+    for name in figures:
+        (out / name).unlink()
+    assert main(["eval", str(out), "--episodes", "1", "--option-figures"]) == 0
+    assert all((out / name).stat().st_size > 0 for name in figures)
+    assert json.loads((out / "options.json").read_text())[0]["stop_reason"] in ("alpha_min", "step_budget")

@@ -34,6 +34,11 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--video", type=Path, help="write a video (.mp4 or .gif) of the first episode")
     p.add_argument("--device", help="cpu | cuda")
+    p.add_argument(
+        "--option-figures",
+        action="store_true",
+        help="SSOC runs: also write options.json, option_map.png (corridor family) and options.mp4 into RUN_DIR",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -225,12 +230,19 @@ def cmd_eval(args: argparse.Namespace) -> int:
         raise UserError("--episodes must be >= 1")
     cfg, agent, env = load_agent(args.run_dir, args.device)
     env.close()
+    if args.option_figures and cfg.algo != "ssoc":
+        raise UserError(f"--option-figures needs an SSOC run; {args.run_dir} holds {cfg.algo!r}")
     res = evaluate(agent, cfg, args.episodes, video=args.video)
     write_json_atomic(Path(args.run_dir) / "eval.json", res)
     msg = f"return {res['return_mean']:.3f} +- {res['return_std']:.3f}, length {res['length_mean']:.1f}"
     if "success_rate" in res:
         msg += f", success rate {res['success_rate']:.2f}"
     print(f"{args.run_dir}: {args.episodes} episodes: {msg}")
+    if args.option_figures:
+        from ssoc.agents.ssoc import write_option_figures
+
+        written = write_option_figures(agent, cfg, args.run_dir)
+        print("option figures: " + ", ".join(written.values()))
     return 0
 
 
@@ -256,11 +268,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     env.close()
     res = evaluate(agent, cfg, max(cfg.eval_episodes, 1), video=args.out / "eval.mp4")
     write_json_atomic(args.out / "eval.json", res)
-    try:
+    if cfg.algo == "ssoc":
         from ssoc.agents.ssoc import write_option_figures
-    except ImportError:
-        write_option_figures = None
-    if write_option_figures is not None and cfg.algo == "ssoc":
+
         write_option_figures(agent, cfg, args.out)
     print(
         f"demo run in {args.out}: eval return {res['return_mean']:.3f}, length {res['length_mean']:.1f}; "
