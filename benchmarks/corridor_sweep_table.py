@@ -1,7 +1,7 @@
 """Per-seed table of a corridor sweep (OUT/<arm>/seed<N>): final evaluation length and success, the training
 episode length over the last 20 episodes, wall-clock, and for SSOC how many options were finished and why, the
-share of evaluation steps each option acted, and beta_1's balanced held-out accuracy when option 1 finished
-(after its BCE refit where there was one).
+share of evaluation steps each option acted, and beta_{1..k}'s balanced held-out accuracy when option k finished
+(after its BCE refit where there was one), one per finished option.
 
     .venv/bin/python benchmarks/corridor_sweep_table.py runs/corridor-sweep [more sweep roots]
 """
@@ -21,7 +21,7 @@ from ssoc.checkpoint import load_checkpoint
 def main(roots: list[Path]) -> None:
     print(
         "| arm | seed | eval length (per start) | eval success | train length, last 20 | options"
-        " | eval steps per option | beta_1 balanced acc. | wall-clock (s) |"
+        " | eval steps per option | beta_1..k balanced acc. | wall-clock (s) |"
     )
     print("|---|---:|---|---:|---:|---|---|---:|---:|")
     for root in roots:
@@ -31,6 +31,9 @@ def main(roots: list[Path]) -> None:
 def table(root: Path) -> None:
     for arm_dir in sorted(p for p in root.iterdir() if p.is_dir()):
         for run in sorted(p for p in arm_dir.glob("seed*") if p.is_dir()):
+            if not (run / "summary.json").is_file():
+                print(f"| {root.name}/{arm_dir.name} | {run.name[4:]} | not finished |", file=sys.stderr)
+                continue
             s = json.loads((run / "summary.json").read_text())
             ev = s["final_eval"]
             lengths = sorted({r["length"] for r in ev["per_episode"]})
@@ -47,8 +50,8 @@ def table(root: Path) -> None:
                 hist = json.loads(ck["agent"]["history"])
                 done = ", ".join(f"{h['stop_reason']}@{h['env_steps']}" for h in hist) or "option 1 in training"
                 opts = f"{len(ck['agent']['options'])} ({done})"
-                if hist and "heldout_beta_balanced_accuracy" in hist[0]:
-                    acc = f"{hist[0]['heldout_beta_balanced_accuracy']:.2f}"
+                key = "heldout_beta_balanced_accuracy"
+                acc = " / ".join(f"{h[key]:.2f}" for h in hist if key in h) or "-"
             print(
                 f"| {root.name}/{arm_dir.name} | {run.name[4:]} | "
                 f"{ev['length_mean']:.1f} ({', '.join(map(str, lengths))}) | "
