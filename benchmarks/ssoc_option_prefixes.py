@@ -1,0 +1,61 @@
+"""What each SSOC option adds: evaluate a trained SSOC run with only its first j options, j = 1..k.
+
+Algorithm 2 over options 1..j: the earliest option whose nested termination functions all say "go on" acts, and
+option j acts where all say terminate; with j = 1, option 1 acts everywhere (a plain SAC policy). j = k is the
+run's own evaluation. The same fixed test episodes as every evaluation (``ssoc.trainer.evaluate``).
+
+    .venv/bin/python benchmarks/ssoc_option_prefixes.py runs/corridor-budget/ssoc/seed0 [more run dirs or folders]
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ssoc.trainer import evaluate, load_agent
+
+
+def run_dirs(paths: list[Path]) -> list[Path]:
+    out = []
+    for p in paths:
+        out += (
+            [p]
+            if (p / "checkpoint.pt").is_file()
+            else sorted(d for d in p.glob("seed*") if (d / "checkpoint.pt").is_file())
+        )
+    return out
+
+
+def main(paths: list[Path]) -> None:
+    print("| run | options used | eval length (per start) | eval success | eval steps per option |")
+    print("|---|---:|---|---:|---|")
+    for run in run_dirs(paths):
+        cfg, agent, env = load_agent(run)
+        env.close()
+        if cfg.algo != "ssoc":
+            raise SystemExit(f"{run} is not an SSOC run ({cfg.algo})")
+        options = list(agent.options)
+        for j in range(1, len(options) + 1):
+            agent.options = options[:j]
+            res = evaluate(agent, cfg, max(cfg.eval_episodes, 1))
+            lengths = sorted({r["length"] for r in res["per_episode"]})
+            n = max(len(r["option_fraction"]) for r in res["per_episode"])
+            steps = np.sum(
+                [r["option_fraction"] + [0] * (n - len(r["option_fraction"])) for r in res["per_episode"]], 0
+            )
+            share = " / ".join(f"{x / steps.sum():.0%}" for x in steps)
+            print(
+                f"| {run} | {j} of {len(options)} | {res['length_mean']:.1f} ({', '.join(map(str, lengths))}) | "
+                f"{res.get('success_rate', float('nan')):.2f} | {share} |",
+                flush=True,
+            )
+        agent.options = options
+        agent.close()
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2:
+        raise SystemExit(__doc__)
+    main([Path(a) for a in sys.argv[1:]])
