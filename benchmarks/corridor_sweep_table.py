@@ -3,7 +3,10 @@ episode length over the last 20 episodes, wall-clock, and for SSOC how many opti
 share of evaluation steps each option acted, and beta_{1..k}'s balanced held-out accuracy when option k finished
 (after its BCE refit where there was one), one per finished option.
 
-    .venv/bin/python benchmarks/corridor_sweep_table.py runs/corridor-sweep [more sweep roots]
+    .venv/bin/python benchmarks/corridor_sweep_table.py runs/corridor-sweep [more sweep roots] [--late-from STEP]
+
+With ``--late-from STEP`` a last column gives the mean evaluation length over the evaluations at or after STEP
+(the curves are not monotone, so one final evaluation can mislead).
 """
 
 from __future__ import annotations
@@ -18,17 +21,24 @@ import numpy as np
 from ssoc.checkpoint import load_checkpoint
 
 
-def main(roots: list[Path]) -> None:
+def main(roots: list[Path], late_from: int | None = None) -> None:
+    late = f" eval length, mean from {late_from} |" if late_from is not None else ""
     print(
         "| arm | seed | eval length (per start) | eval success | train length, last 20 | options"
-        " | eval steps per option | beta_1..k balanced acc. | wall-clock (s) |"
+        " | eval steps per option | beta_1..k balanced acc. | wall-clock (s) |" + late
     )
-    print("|---|---:|---|---:|---:|---|---|---:|---:|")
+    print("|---|---:|---|---:|---:|---|---|---:|---:|" + ("---:|" if late else ""))
     for root in roots:
-        table(root)
+        table(root, late_from)
 
 
-def table(root: Path) -> None:
+def late_mean(run: Path, step: int) -> str:
+    rows = [r for r in csv.DictReader((run / "scalars.csv").open()) if r["tag"] == "eval/length"]
+    vals = [float(r["value"]) for r in rows if int(r["step"]) >= step]
+    return f" {np.mean(vals):.1f} ({len(vals)}) |" if vals else " - |"
+
+
+def table(root: Path, late_from: int | None = None) -> None:
     for arm_dir in sorted(p for p in root.iterdir() if p.is_dir()):
         for run in sorted(p for p in arm_dir.glob("seed*") if p.is_dir()):
             if not (run / "summary.json").is_file():
@@ -56,9 +66,15 @@ def table(root: Path) -> None:
                 f"| {root.name}/{arm_dir.name} | {run.name[4:]} | "
                 f"{ev['length_mean']:.1f} ({', '.join(map(str, lengths))}) | "
                 f"{ev.get('success_rate', float('nan')):.2f} | {train:.1f} | {opts} | {share} | {acc} | "
-                f"{s['wall_time']:.0f} |"
+                f"{s['wall_time']:.0f} |" + (late_mean(run, late_from) if late_from is not None else "")
             )
 
 
 if __name__ == "__main__":
-    main([Path(a) for a in sys.argv[1:]] or [Path("runs/corridor-sweep")])
+    args = sys.argv[1:]
+    late_from = None
+    if "--late-from" in args:
+        i = args.index("--late-from")
+        late_from = int(args[i + 1])
+        del args[i : i + 2]
+    main([Path(a) for a in args] or [Path("runs/corridor-sweep")], late_from)
