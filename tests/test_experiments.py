@@ -78,6 +78,20 @@ def test_sweep_schedules_skips_and_resumes(tmp_path):
     assert len(rows) == 40 and {"label", "step", "mean", "lower", "upper", "seeds"} <= rows[0].keys()
 
 
+def test_plot_ends_each_curve_where_its_longest_run_ends(tmp_path):
+    for label, last, value in (("short", 100, 1.0), ("long", 200, 2.0)):
+        for seed, end in ((0, last), (1, last // 2)):
+            run = tmp_path / label / f"seed{seed}"
+            run.mkdir(parents=True)
+            (run / "config.json").write_text("{}")
+            (run / "scalars.csv").write_text(f"step,tag,value\n0,eval/length,{value}\n{end},eval/length,{value}\n")
+    res = plot_runs([tmp_path], "eval_length", tmp_path / "e.png", label_by="dir", points=21)
+    grid = res["short"]["step"]
+    assert np.all(np.isnan(res["short"]["mean"][grid > 100])) and np.all(res["short"]["mean"][grid <= 100] == 1.0)
+    assert np.all(res["short"]["seeds"][grid <= 100] == 2)  # seed 1 (ends at 50) is carried to the curve's end
+    assert np.all(res["long"]["mean"] == 2.0)
+
+
 def test_plan_rejects_bad_input_before_writing(tmp_path):
     with pytest.raises(ValueError, match="unknown config field"):
         plan_sweep([Arm("x", "sac", None, {"nope": 1})], [0], tmp_path / "out")

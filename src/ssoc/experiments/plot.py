@@ -135,6 +135,7 @@ def plot_runs(
     colors = matplotlib.colormaps["tab10"]
     for i, (label, curves) in enumerate(sorted(groups.items())):
         mat = np.stack([on_grid(s, v, grid) for s, v in curves])
+        mat[:, grid > max(s[-1] for s, _ in curves)] = np.nan  # a curve ends where its longest run ends
         mean, lo, hi, n = mean_and_band(mat)
         result[label] = {"step": grid, "mean": mean, "lower": lo, "upper": hi, "seeds": n}
         ax.plot(grid, mean, color=colors(i), label=f"{label} ({len(curves)} seeds)")
