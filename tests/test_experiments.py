@@ -75,7 +75,7 @@ def test_sweep_schedules_skips_and_resumes(tmp_path):
     assert set(res) == {"sac", "sac-small-lr"}
     assert (tmp_path / "len.png").stat().st_size > 1000
     rows = list(csv.DictReader((tmp_path / "len.csv").open()))
-    assert len(rows) == 40 and {"label", "step", "mean", "lower", "upper", "seeds"} <= rows[0].keys()
+    assert 40 <= len(rows) <= 42 and {"label", "step", "mean", "lower", "upper", "seeds"} <= rows[0].keys()
 
 
 def test_plot_ends_each_curve_where_its_longest_run_ends(tmp_path):
@@ -90,6 +90,7 @@ def test_plot_ends_each_curve_where_its_longest_run_ends(tmp_path):
     assert np.all(np.isnan(res["short"]["mean"][grid > 100])) and np.all(res["short"]["mean"][grid <= 100] == 1.0)
     assert np.all(res["short"]["seeds"][grid <= 100] == 2)  # seed 1 (ends at 50) is carried to the curve's end
     assert np.all(res["long"]["mean"] == 2.0)
+    assert 100 in grid and np.isfinite(res["short"]["mean"][grid == 100]).all()  # its last point is drawn
 
 
 def test_plan_rejects_bad_input_before_writing(tmp_path):

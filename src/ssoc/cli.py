@@ -150,11 +150,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from ssoc.experiments.plot import plot_runs
 
     res = plot_runs(args.runs, args.metric, args.out, args.window, args.label_by)
     for label, d in res.items():
-        print(f"{label}: final {args.metric} {d['mean'][-1]:.4g} (band {d['lower'][-1]:.4g}..{d['upper'][-1]:.4g})")
+        j = int(np.flatnonzero(~np.isnan(d["mean"]))[-1])  # the curve's end (shorter arms end early)
+        print(
+            f"{label}: final {args.metric} {d['mean'][j]:.4g} (band {d['lower'][j]:.4g}..{d['upper'][j]:.4g}) "
+            f"at step {d['step'][j]:.0f}"
+        )
     print(f"wrote {args.out} and {args.out.with_suffix('.csv')}")
     return 0
 

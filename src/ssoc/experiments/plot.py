@@ -127,8 +127,8 @@ def plot_runs(
             groups.setdefault(run_label(run, label_by), []).append((s, v))
     if not groups:
         raise UserError(f"no data for metric {metric!r} in {len(runs)} run(s)")
-    end = max(s[-1] for g in groups.values() for s, _ in g)
-    grid = np.linspace(0.0, end, points)
+    ends = [max(s[-1] for s, _ in g) for g in groups.values()]
+    grid = np.union1d(np.linspace(0.0, max(ends), points), ends)  # each curve's last point is on the grid
     result: dict[str, dict[str, np.ndarray]] = {}
     fig = Figure(figsize=(6.4, 4.2), dpi=120)
     ax = fig.add_subplot(111)
