@@ -40,7 +40,7 @@ _RIVERRAID: dict[str, Any] = {
     # below the uniform policy's entropy (log 6 = 1.79 nats), so the temperature mostly grows and alpha would
     # seldom fall below alpha_min = 0.01, SSOC's end-of-option test. 0.2 (0.36 nats, e.g. one action at
     # p ~ 0.93) lets alpha fall once the policy is more random than that. Measured (results.md, River Raid): alpha
-    # fell to 0.037 by ~16k updates, then rose to 0.10 by 30k, so option 1 has so far ended only by its step budget.
+    # fell to 0.037 by ~16k updates, then rose to 0.10 by 30k: option 1 may end only by its step budget.
     "target_entropy_scale": 0.2,
 }
 # Table IV - Gym-Duckietown (ssoc/Duckietown-v0): buffer 10^3, K 4, the paper's encoder with a 2x2 third 2D conv
