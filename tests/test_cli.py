@@ -51,10 +51,10 @@ def test_train_eval_roundtrip_and_bad_checkpoint(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out.splitlines()[0])["steps"] == 60
     assert main(["eval", str(out), "--episodes", "2"]) == 0
     res = json.loads((out / "eval.json").read_text())
+    assert res["episodes"] == 2 and len(res["per_episode"]) == 2 and "return_std" in res
     capsys.readouterr()
     assert main(["eval", str(out), "--option-figures"]) == 2
     assert "--option-figures needs an SSOC run" in capsys.readouterr().err
-    assert res["episodes"] == 2 and len(res["per_episode"]) == 2 and "return_std" in res
     assert main(["train", "--resume", str(out), "--steps", "80", "--no-progress"]) == 0
     info = json.loads((out / "config.json").read_text())
     assert info["config"]["steps"] == 80  # config.json follows the new budget
