@@ -32,6 +32,22 @@ def main(roots: list[Path], late_from: int | None = None) -> None:
         table(root, late_from)
 
 
+def length_cell(ev: dict) -> str:
+    """Mean evaluation length with the distinct episode lengths in brackets."""
+    lengths = sorted({r["length"] for r in ev["per_episode"]})
+    return f"{ev['length_mean']:.1f} ({', '.join(map(str, lengths))})"
+
+
+def option_share(per_episode: list[dict]) -> str:
+    """Share of the evaluation steps each option acted, or "-" where the episodes carry no option counts."""
+    fractions = [r.get("option_fraction") for r in per_episode]
+    if not all(fractions):
+        return "-"
+    n = max(len(f) for f in fractions)  # an option that never acted may be missing at the end
+    steps = np.sum([list(f) + [0] * (n - len(f)) for f in fractions], axis=0)
+    return " / ".join(f"{x / steps.sum():.0%}" for x in steps)
+
+
 def late_mean(run: Path, step: int) -> str:
     rows = [r for r in csv.DictReader((run / "scalars.csv").open()) if r["tag"] == "eval/length"]
     vals = [float(r["value"]) for r in rows if int(r["step"]) >= step]
@@ -46,15 +62,9 @@ def table(root: Path, late_from: int | None = None) -> None:
                 continue
             s = json.loads((run / "summary.json").read_text())
             ev = s["final_eval"]
-            lengths = sorted({r["length"] for r in ev["per_episode"]})
             rows = list(csv.DictReader((run / "episodes.csv").open()))
             train = np.mean([float(r["length"]) for r in rows[-20:]])
-            opts = share = acc = "-"
-            fractions = [r.get("option_fraction") for r in ev["per_episode"]]
-            if all(fractions):
-                n = max(len(f) for f in fractions)  # an option that never acted may be missing at the end
-                steps = np.sum([list(f) + [0] * (n - len(f)) for f in fractions], axis=0)
-                share = " / ".join(f"{x / steps.sum():.0%}" for x in steps)
+            opts = acc = "-"
             if arm_dir.name.startswith("ssoc"):
                 ck = load_checkpoint(run / "checkpoint.pt")
                 hist = json.loads(ck["agent"]["history"])
@@ -63,9 +73,9 @@ def table(root: Path, late_from: int | None = None) -> None:
                 key = "heldout_beta_balanced_accuracy"
                 acc = " / ".join(f"{h[key]:.2f}" for h in hist if key in h) or "-"
             print(
-                f"| {root.name}/{arm_dir.name} | {run.name[4:]} | "
-                f"{ev['length_mean']:.1f} ({', '.join(map(str, lengths))}) | "
-                f"{ev.get('success_rate', float('nan')):.2f} | {train:.1f} | {opts} | {share} | {acc} | "
+                f"| {root.name}/{arm_dir.name} | {run.name[4:]} | {length_cell(ev)} | "
+                f"{ev.get('success_rate', float('nan')):.2f} | {train:.1f} | {opts} | "
+                f"{option_share(ev['per_episode'])} | {acc} | "
                 f"{s['wall_time']:.0f} |" + (late_mean(run, late_from) if late_from is not None else "")
             )
 

@@ -12,8 +12,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
-
+from corridor_sweep_table import length_cell, option_share  # the sibling script (benchmarks/ is on sys.path)
 from ssoc.trainer import evaluate, load_agent
 
 
@@ -40,15 +39,9 @@ def main(paths: list[Path]) -> None:
         for j in range(1, len(options) + 1):
             agent.options = options[:j]
             res = evaluate(agent, cfg, max(cfg.eval_episodes, 1))
-            lengths = sorted({r["length"] for r in res["per_episode"]})
-            n = max(len(r["option_fraction"]) for r in res["per_episode"])
-            steps = np.sum(
-                [r["option_fraction"] + [0] * (n - len(r["option_fraction"])) for r in res["per_episode"]], 0
-            )
-            share = " / ".join(f"{x / steps.sum():.0%}" for x in steps)
             print(
-                f"| {run} | {j} of {len(options)} | {res['length_mean']:.1f} ({', '.join(map(str, lengths))}) | "
-                f"{res.get('success_rate', float('nan')):.2f} | {share} |",
+                f"| {run} | {j} of {len(options)} | {length_cell(res)} | "
+                f"{res.get('success_rate', float('nan')):.2f} | {option_share(res['per_episode'])} |",
                 flush=True,
             )
         agent.options = options

@@ -127,15 +127,15 @@ def plot_runs(
             groups.setdefault(run_label(run, label_by), []).append((s, v))
     if not groups:
         raise UserError(f"no data for metric {metric!r} in {len(runs)} run(s)")
-    ends = [max(s[-1] for s, _ in g) for g in groups.values()]
-    grid = np.union1d(np.linspace(0.0, max(ends), points), ends)  # each curve's last point is on the grid
+    ends = {label: max(s[-1] for s, _ in g) for label, g in groups.items()}  # where each curve ends
+    grid = np.union1d(np.linspace(0.0, max(ends.values()), points), list(ends.values()))  # ends on the grid
     result: dict[str, dict[str, np.ndarray]] = {}
     fig = Figure(figsize=(6.4, 4.2), dpi=120)
     ax = fig.add_subplot(111)
     colors = matplotlib.colormaps["tab10"]
     for i, (label, curves) in enumerate(sorted(groups.items())):
         mat = np.stack([on_grid(s, v, grid) for s, v in curves])
-        mat[:, grid > max(s[-1] for s, _ in curves)] = np.nan  # a curve ends where its longest run ends
+        mat[:, grid > ends[label]] = np.nan  # a curve ends where its longest run ends
         mean, lo, hi, n = mean_and_band(mat)
         result[label] = {"step": grid, "mean": mean, "lower": lo, "upper": hi, "seeds": n}
         ax.plot(grid, mean, color=colors(i), label=f"{label} ({len(curves)} seeds)")
