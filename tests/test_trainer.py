@@ -120,3 +120,17 @@ def test_old_config_json_resumes_with_the_behaviour_it_had(tmp_path, capsys):
     assert cfg.t_min == 0  # no legacy value: today's default
     err = capsys.readouterr().err
     assert "beta_td_next_action='stored' (as when the run was made)" in err and "t_min" in err
+
+
+def test_resume_counts_the_eval_schedule_from_the_final_eval(tmp_path):
+    cfg = tiny_config(eval_every=120)
+    t = Trainer(cfg, tmp_path / "run", progress=False)
+    t.train()
+    t.close()
+    resumed = Trainer(tiny_config(eval_every=120, steps=400), tmp_path / "run", resume=True, progress=False)
+    resumed.train()
+    resumed.close()
+    rows = csv.DictReader((tmp_path / "run" / "scalars.csv").open())
+    evals = sorted({int(r["step"]) for r in rows if r["tag"] == "eval/length"})
+    assert evals[-1] == 400 and 300 in evals
+    assert [s for s in evals if 300 < s < 400] == []  # 300 + eval_every lies past the budget: no extra eval

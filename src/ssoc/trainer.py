@@ -368,7 +368,6 @@ class Trainer:
             if bar is not None:
                 bar.close()
         self.wall_time = wall0 + time.perf_counter() - start
-        self.save()
         summary: dict[str, Any] = {
             "steps": self.step,
             "episodes": self.episode,
@@ -376,7 +375,9 @@ class Trainer:
             "agent_finished": bool(self.agent.finished),  # SSOC: every option done before the step budget
         }
         if cfg.eval_episodes:
+            # before the save, so that a resume counts its next periodic evaluation from this one
             summary["final_eval"] = self.run_eval()
+        self.save()
         self.logger.close()
         write_json_atomic(self.run_dir / "summary.json", summary)
         return summary
