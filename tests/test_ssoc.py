@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -187,6 +189,7 @@ def test_two_options_end_to_end(tmp_path):
     assert [h["option"] for h in agent.history] == [1, 2]
     for h in agent.history:
         assert h["stop_reason"] in ("alpha_min", "step_budget") and "heldout_beta_accuracy" in h
+    assert json.loads((tmp_path / "run" / "options.json").read_text()) == agent.history  # the run dir has it too
     # option 1 never changed while option 2 trained
     now = agent.options[0].learner.state_dict()
     now_beta = agent.options[0].beta.state_dict()

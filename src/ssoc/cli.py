@@ -230,7 +230,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    from ssoc.trainer import evaluate, load_agent, write_json_atomic
+    from ssoc.checkpoint import write_json_atomic
+    from ssoc.trainer import evaluate, load_agent
 
     if args.episodes < 1:
         raise UserError("--episodes must be >= 1")
@@ -253,9 +254,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from ssoc.checkpoint import write_json_atomic
     from ssoc.config import parse_set_args
     from ssoc.presets import build_config
-    from ssoc.trainer import Trainer, evaluate, load_agent, load_run_config, write_json_atomic
+    from ssoc.trainer import Trainer, evaluate, load_agent, load_run_config
 
     resume = (args.out / "checkpoint.pt").exists()
     if resume:  # an existing demo run continues with its own config.json, as `ssoc train --resume` does

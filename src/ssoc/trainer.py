@@ -33,7 +33,7 @@ import torch
 
 from ssoc.agents import make_agent
 from ssoc.agents.base import Agent
-from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic, write_atomic
+from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic, write_json_atomic
 from ssoc.config import LEGACY_VALUES, RunConfig, field_names
 from ssoc.envs.factory import make_env
 from ssoc.errors import UserError
@@ -121,13 +121,6 @@ def _truncate_csv(path: Path, step: int) -> None:
     with tmp.open("w", newline="") as f:
         csv.writer(f).writerows(kept)
     tmp.replace(path)
-
-
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON so that ``path`` holds either the old or the new text, whatever happens (config.json is
-    rewritten on every resume, and a run cannot resume without it)."""
-    text = json.dumps(obj, indent=2, default=str) + "\n"
-    write_atomic(path, lambda f: f.write(text.encode()))
 
 
 def load_run_config(run_dir: Path) -> RunConfig:
@@ -280,6 +273,9 @@ class Trainer:
 
     def save(self) -> None:
         save_atomic(self._state(), self.ckpt_path)
+        history = getattr(self.agent, "history", None)  # SSOC: why and when each option finished
+        if history:
+            write_json_atomic(self.run_dir / "options.json", history)
         self.last_checkpoint = self.step
 
     def _load(self, ck: dict) -> None:

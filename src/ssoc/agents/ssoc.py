@@ -63,6 +63,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ssoc.agents.sac import SACLearner, batch_to_tensors, make_adam, polyak_update
+from ssoc.checkpoint import write_json_atomic
 from ssoc.config import RunConfig
 from ssoc.nets import DiscreteTerminationHead, ObservationEncoder, TerminationHead, obs_to_tensors
 from ssoc.replay import ReplayBuffer
@@ -663,7 +664,7 @@ def write_option_figures(
 
     run_dir = Path(run_dir)
     written = {"options": str(run_dir / "options.json")}
-    (run_dir / "options.json").write_text(json.dumps(agent.history, indent=2) + "\n")
+    write_json_atomic(run_dir / "options.json", agent.history)
     env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs, render_mode="rgb_array")
     try:
         positions, options, frames = [], [], []
