@@ -148,6 +148,7 @@ def _coerce(name: str, value: Any) -> Any:
     tp = _FIELD_TYPES[name]
     args = typing.get_args(tp)
     if typing.get_origin(tp) is Literal:
+        value = value.strip() if isinstance(value, str) else value
         if value not in args:
             raise ConfigError(f"bad value for {name}: {value!r} (expected one of {' | '.join(map(str, args))})")
         return value
