@@ -1,12 +1,15 @@
 import csv
 import json
 
+import numpy as np
 import pytest
 import torch
 
 from conftest import tiny_config
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic
-from ssoc.trainer import Trainer, load_agent
+from ssoc.config import RunConfig
+from ssoc.envs.factory import make_env
+from ssoc.trainer import Trainer, evaluate, load_agent
 
 
 def params(trainer: Trainer) -> list[torch.Tensor]:
@@ -134,3 +137,33 @@ def test_resume_counts_the_eval_schedule_from_the_final_eval(tmp_path):
     evals = sorted({int(r["step"]) for r in rows if r["tag"] == "eval/length"})
     assert evals[-1] == 400 and 300 in evals
     assert [s for s in evals if 300 < s < 400] == []  # 300 + eval_every lies past the budget: no extra eval
+
+
+class _Straight:
+    """Drives straight ahead: enough for evaluate's bookkeeping."""
+
+    def begin_episode(self, training: bool) -> None:
+        pass
+
+    def act(self, obs, explore: bool = True):  # noqa: ANN001
+        return np.zeros(1, np.float32)
+
+    def act_info(self) -> dict:
+        return {}
+
+
+def test_goal_tasks_are_evaluated_on_every_goal_in_turn():
+    cfg = RunConfig.from_dict({"env": "ssoc/CorridorInstruction-v0", "frame_stack": 2})
+    env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
+    seen = []
+    original_reset = env.reset
+
+    def reset(**kw):
+        obs, info = original_reset(**kw)
+        seen.append(int(info["instruction"]))
+        return obs, info
+
+    env.reset = reset
+    res = evaluate(_Straight(), cfg, 7, env=env)
+    env.close()
+    assert [r["goal"] for r in res["per_episode"]] == [0, 1, 2, 0, 1, 2, 0] == seen

@@ -154,18 +154,22 @@ def evaluate(
     """Run ``episodes`` evaluation episodes (``explore=False``); the same seeds every time it is called.
 
     Episode ``ep`` is reset with seed ``seed_offset + ep`` whatever the run's seed, so every run and every
-    evaluation sees the same test episodes. Torch's global RNG is forked, so evaluating in the middle of
-    training does not change the training run.
+    evaluation sees the same test episodes. Goal tasks (an env whose ``unwrapped.n_goals`` is 2 or more: the
+    corridor's instruction and arrow tasks, Duckietown's arrows) give episode ``ep`` goal ``ep % n_goals``, so
+    every goal is tested equally often. Torch's global RNG is forked, so evaluating in the middle of training
+    does not change the training run.
     """
     own_env = env is None
     if own_env:
         env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs, render_mode="rgb_array" if video else None)
+    n_goals = int(getattr(env.unwrapped, "n_goals", 0) or 0)
     frames: list[np.ndarray] = []
     results = []
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed + seed_offset)
         for ep in range(episodes):
-            obs, info = env.reset(seed=seed_offset + ep)
+            goal = ep % n_goals if n_goals >= 2 else None
+            obs, info = env.reset(seed=seed_offset + ep, options=None if goal is None else {"goal": goal})
             agent.begin_episode(training=False)
             ret, length, done, success = 0.0, 0, False, None
             options: list[int] = []
@@ -185,6 +189,8 @@ def evaluate(
             if "success" in info:
                 success = bool(info["success"])
             row = {"return": ret, "length": length, "success": success}
+            if goal is not None:
+                row["goal"] = goal
             if options:
                 row["option_fraction"] = np.bincount(options).tolist()
             results.append(row)
