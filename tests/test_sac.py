@@ -6,6 +6,7 @@ import torch
 
 from ssoc.agents.sac import SACConfig, SACLearner, polyak_update
 from ssoc.nets import EncoderConfig
+from ssoc.presets import build_config
 
 OBS = gym.spaces.Box(-1, 1, (3,), np.float32)
 
@@ -113,3 +114,16 @@ def test_action_scaling_roundtrip():
     torch.testing.assert_close(learner.to_unit_action(a), torch.tensor([[-1.0], [0.0], [1.0]]))
     acts = learner.act_tensor({"obs": torch.randn(50, 3)})
     assert ((acts >= -2) & (acts <= 4)).all()
+
+
+def test_riverraid_target_entropy_makes_alpha_fall_monotonically():
+    # The paper's H_bar = -dim(A) lies below any discrete policy's entropy, so every alpha step is downwards
+    # and SSOC's alpha < alpha_min test is eventually met (with 0.2 * log 6 alpha had settled near 0.1).
+    assert build_config("riverraid").target_entropy == -1.0
+    torch.manual_seed(0)
+    learner = tiny(gym.spaces.Discrete(6), target_entropy=-1.0)
+    alphas = [learner.alpha]
+    for _ in range(20):
+        learner.update(batch(3, torch.tensor([0, 3, 5])))
+        alphas.append(learner.alpha)
+    assert all(b < a for a, b in zip(alphas, alphas[1:], strict=False))

@@ -36,12 +36,12 @@ _RIVERRAID: dict[str, Any] = {
     "gamma_beta": 0.95,
     "buffer_tail": 25,  # "we store only the last 25 time steps in the replay buffer"
     "refit_first_beta": True,  # only the 3D navigation setting keeps option 1's beta without the BCE refit
-    # Discrete SAC's target entropy is target_entropy_scale * log|A|. At the usual 0.98 the target sits just
-    # below the uniform policy's entropy (log 6 = 1.79 nats), so the temperature mostly grows and alpha would
-    # seldom fall below alpha_min = 0.01, SSOC's end-of-option test. 0.2 (0.36 nats, e.g. one action at
-    # p ~ 0.93) lets alpha fall once the policy is more random than that. Measured (results.md, River Raid): alpha
-    # fell to 0.037 by ~16k updates, then rose to 0.10 by 30k: option 1 may end only by its step budget.
-    "target_entropy_scale": 0.2,
+    # The paper's target entropy, H_bar = -dim(A) (Sec. III, after the alpha loss), is below any policy's entropy,
+    # so alpha falls monotonically and every option reaches alpha_min: for a discrete policy (entropy >= 0) any
+    # negative target does that; we take -1 (the action is one number). Not discrete SAC's usual
+    # 0.98 * log|A|, nor the 0.2 * log|A| used before (results.md: with it alpha settled near 0.1, above
+    # alpha_min, and SSOC's option 1 never ended).
+    "target_entropy": -1.0,
 }
 # Table IV - Gym-Duckietown (ssoc/Duckietown-v0): buffer 10^3, K 4, the paper's encoder with a 2x2 third 2D conv
 # and seven 1D convs for the 90x160 input; policy tanh * 5 (the env's steer_scale); sampled actions at eval.
