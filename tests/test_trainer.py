@@ -125,6 +125,19 @@ def test_old_config_json_resumes_with_the_behaviour_it_had(tmp_path, capsys):
     assert "beta_td_next_action='stored' (as when the run was made)" in err and "t_min" in err
 
 
+def test_old_sac_config_json_is_not_warned_about_ssoc_only_fields(tmp_path, capsys):
+    from ssoc.trainer import load_run_config
+
+    run(tmp_path, "run", steps=60)
+    path = tmp_path / "run" / "config.json"
+    info = json.loads(path.read_text())
+    del info["config"]["beta_td_next_action"], info["config"]["beta_td_on_all_steps"]
+    path.write_text(json.dumps(info))
+    capsys.readouterr()
+    assert load_run_config(tmp_path / "run").algo == "sac"
+    assert capsys.readouterr().err == ""
+
+
 def test_resume_counts_the_eval_schedule_from_the_final_eval(tmp_path):
     cfg = tiny_config(eval_every=120)
     t = Trainer(cfg, tmp_path / "run", progress=False)

@@ -135,7 +135,8 @@ class RunConfig:
 _FIELD_TYPES = typing.get_type_hints(RunConfig)
 
 # Fields added after runs existed, with the behaviour those older runs had: a config.json that lacks the field
-# resumes with this value rather than today's default (see ssoc.trainer.load_run_config).
+# resumes with this value rather than today's default (see ssoc.trainer.load_run_config). All of them concern
+# SSOC's termination learning, so other algorithms' runs are not warned about them.
 LEGACY_VALUES: dict[str, Any] = {"beta_td_on_all_steps": False, "beta_td_next_action": "stored"}
 
 

@@ -135,6 +135,8 @@ def load_run_config(run_dir: Path) -> RunConfig:
         cfg = RunConfig.from_dict({**stored, **legacy})
     except (json.JSONDecodeError, KeyError, TypeError) as e:
         raise UserError(f"unreadable {path}: {e}") from e
+    if stored.get("algo") != "ssoc":  # the legacy fields all concern SSOC's termination learning
+        missing = [k for k in missing if k not in LEGACY_VALUES]
     if missing:
         told = ", ".join(f"{k}={legacy[k]!r} (as when the run was made)" if k in legacy else k for k in missing)
         print(f"warning: {path} predates config field(s) {told}; the others take today's defaults", file=sys.stderr)
