@@ -24,7 +24,7 @@ from ssoc.checkpoint import load_checkpoint
 def main(roots: list[Path], late_from: int | None = None) -> None:
     late = f" eval length, mean from {late_from} |" if late_from is not None else ""
     print(
-        "| arm | seed | eval length (per start) | eval success | train length, last 20 | options"
+        "| arm | seed | eval length (distinct lengths) | eval success | train length, last 20 | options"
         " | eval steps per option | beta_1..k balanced acc. | wall-clock (s) |" + late
     )
     print("|---|---:|---|---:|---:|---|---|---:|---:|" + ("---:|" if late else ""))
@@ -81,10 +81,12 @@ def table(root: Path, late_from: int | None = None) -> None:
 
 
 if __name__ == "__main__":
-    args = sys.argv[1:]
-    late_from = None
-    if "--late-from" in args:
-        i = args.index("--late-from")
-        late_from = int(args[i + 1])
-        del args[i : i + 2]
-    main([Path(a) for a in args] or [Path("runs/corridor-sweep")], late_from)
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("roots", nargs="*", type=Path, default=[Path("runs/corridor-sweep")],
+                    help="sweep roots laid out as ROOT/<arm>/seed<N> (default: runs/corridor-sweep)")  # fmt: skip
+    ap.add_argument("--late-from", type=int, default=None, metavar="STEP",
+                    help="add the mean evaluation length over the evaluations at or after STEP")  # fmt: skip
+    args = ap.parse_args()
+    main(args.roots, args.late_from)

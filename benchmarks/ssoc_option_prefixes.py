@@ -28,7 +28,7 @@ def run_dirs(paths: list[Path]) -> list[Path]:
 
 
 def main(paths: list[Path]) -> None:
-    print("| run | options used | eval length (per start) | eval success | eval steps per option |")
+    print("| run | options used | eval length (distinct lengths) | eval success | eval steps per option |")
     print("|---|---:|---|---:|---|")
     for run in run_dirs(paths):
         cfg, agent, env = load_agent(run)
