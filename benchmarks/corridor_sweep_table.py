@@ -1,7 +1,8 @@
 """Per-seed table of a corridor sweep (OUT/<arm>/seed<N>): final evaluation length and success, the training
 episode length over the last 20 episodes, wall-clock, and for SSOC how many options were finished and why, the
 share of evaluation steps each option acted, and beta_{1..k}'s balanced held-out accuracy when option k finished
-(after its BCE refit where there was one), one per finished option.
+(after its BCE refit where there was one), one per finished option. On goal tasks the success column also
+gives the successes per goal.
 
     .venv/bin/python benchmarks/corridor_sweep_table.py runs/corridor-sweep [more sweep roots] [--late-from STEP]
 
@@ -36,6 +37,18 @@ def length_cell(ev: dict) -> str:
     """Mean evaluation length with the distinct episode lengths in brackets."""
     lengths = sorted({r["length"] for r in ev["per_episode"]})
     return f"{ev['length_mean']:.1f} ({', '.join(map(str, lengths))})"
+
+
+def success_cell(ev: dict) -> str:
+    """Evaluation success rate; on goal tasks also the successes per goal (``goal: successes/episodes``)."""
+    rate = f"{ev.get('success_rate', float('nan')):.2f}"
+    per_goal: dict[int, list[bool]] = {}
+    for r in ev["per_episode"]:
+        if r.get("goal") is not None:
+            per_goal.setdefault(int(r["goal"]), []).append(bool(r["success"]))
+    if not per_goal:
+        return rate
+    return rate + " (" + ", ".join(f"{g}: {sum(v)}/{len(v)}" for g, v in sorted(per_goal.items())) + ")"
 
 
 def option_share(per_episode: list[dict]) -> str:
@@ -74,7 +87,7 @@ def table(root: Path, late_from: int | None = None) -> None:
                 acc = " / ".join(f"{h[key]:.2f}" for h in hist if key in h) or "-"
             print(
                 f"| {root.name}/{arm_dir.name} | {run.name[4:]} | {length_cell(ev)} | "
-                f"{ev.get('success_rate', float('nan')):.2f} | {train:.1f} | {opts} | "
+                f"{success_cell(ev)} | {train:.1f} | {opts} | "
                 f"{option_share(ev['per_episode'])} | {acc} | "
                 f"{s['wall_time']:.0f} |" + (late_mean(run, late_from) if late_from is not None else "")
             )
