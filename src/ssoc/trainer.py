@@ -372,6 +372,9 @@ class Trainer:
             if bar is not None:
                 bar.close()
         self.wall_time = wall0 + time.perf_counter() - start
+        if cfg.eval_episodes:
+            self.last_eval = self.step  # the final evaluation below: a resume counts its next periodic one from it
+        self.save()  # before the evaluation, so that a failing evaluation cannot cost the trained steps
         summary: dict[str, Any] = {
             "steps": self.step,
             "episodes": self.episode,
@@ -379,9 +382,7 @@ class Trainer:
             "agent_finished": bool(self.agent.finished),  # SSOC: every option done before the step budget
         }
         if cfg.eval_episodes:
-            # before the save, so that a resume counts its next periodic evaluation from this one
             summary["final_eval"] = self.run_eval()
-        self.save()
         self.logger.close()
         write_json_atomic(self.run_dir / "summary.json", summary)
         return summary
