@@ -9,10 +9,10 @@ run's own evaluation. The same fixed test episodes as every evaluation (``ssoc.t
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from corridor_sweep_table import length_cell, option_share  # the sibling script (benchmarks/ is on sys.path)
+# the sibling script (benchmarks/ is on sys.path)
+from corridor_sweep_table import length_cell, option_share, success_cell
 from ssoc.trainer import evaluate, load_agent
 
 
@@ -41,7 +41,7 @@ def main(paths: list[Path]) -> None:
             res = evaluate(agent, cfg, max(cfg.eval_episodes, 1))
             print(
                 f"| {run} | {j} of {len(options)} | {length_cell(res)} | "
-                f"{res.get('success_rate', float('nan')):.2f} | {option_share(res['per_episode'])} |",
+                f"{success_cell(res)} | {option_share(res['per_episode'])} |",
                 flush=True,
             )
         agent.options = options
@@ -49,6 +49,8 @@ def main(paths: list[Path]) -> None:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) < 2:
-        raise SystemExit(__doc__)
-    main([Path(a) for a in sys.argv[1:]])
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("paths", nargs="+", type=Path, help="SSOC run directories, or folders holding seed<N> runs")
+    main(ap.parse_args().paths)
