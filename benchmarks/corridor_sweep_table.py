@@ -67,6 +67,20 @@ def late_mean(run: Path, step: int) -> str:
     return f" {np.mean(vals):.1f} ({len(vals)}) |" if vals else " - |"
 
 
+def ssoc_options(run: Path, summary: dict) -> tuple[list[dict], int]:
+    """An SSOC run's option history (one dict per finished option) and its number of options.
+
+    Read from ``options.json``, which the trainer rewrites with every checkpoint once an option has finished;
+    runs without it (option 1 still training, or made before the trainer wrote it) fall back to the checkpoint,
+    which also holds the replay buffers and so is slow to load."""
+    path = run / "options.json"
+    if path.is_file():
+        hist = json.loads(path.read_text())
+        return hist, len(hist) + (0 if summary.get("agent_finished") else 1)  # + the option still training
+    ck = load_checkpoint(run / "checkpoint.pt")
+    return json.loads(ck["agent"]["history"]), len(ck["agent"]["options"])
+
+
 def table(root: Path, late_from: int | None = None) -> None:
     for arm_dir in sorted(p for p in root.iterdir() if p.is_dir()):
         for run in sorted(p for p in arm_dir.glob("seed*") if p.is_dir()):
@@ -79,10 +93,9 @@ def table(root: Path, late_from: int | None = None) -> None:
             train = np.mean([float(r["length"]) for r in rows[-20:]])
             opts = acc = "-"
             if arm_dir.name.startswith("ssoc"):
-                ck = load_checkpoint(run / "checkpoint.pt")
-                hist = json.loads(ck["agent"]["history"])
+                hist, n_options = ssoc_options(run, s)
                 done = ", ".join(f"{h['stop_reason']}@{h['env_steps']}" for h in hist) or "option 1 in training"
-                opts = f"{len(ck['agent']['options'])} ({done})"
+                opts = f"{n_options} ({done})"
                 key = "heldout_beta_balanced_accuracy"
                 acc = " / ".join(f"{h[key]:.2f}" for h in hist if key in h) or "-"
             print(
