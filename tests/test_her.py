@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -6,7 +8,7 @@ import torch
 from conftest import full_and_resumed, tiny_config
 from ssoc.agents.her import GoalSpec, HERAgent, Step, goal_spec_from_config, relabel_episode
 from ssoc.errors import UserError
-from ssoc.trainer import evaluate
+from ssoc.trainer import Trainer, evaluate
 
 
 class GoalLine(gym.Env):
@@ -184,3 +186,18 @@ def test_her_train_eval_resume_round_trip(tmp_path):
     for k in a:
         assert torch.equal(a[k], b[k]), k
     np.testing.assert_array_equal(full.agent.buffer.priorities(), resumed.agent.buffer.priorities())
+
+
+def test_her_resume_with_a_larger_budget(tmp_path):
+    """``ssoc train --resume RUN --steps N`` on a sac-her run: the buffer's PER schedule is re-planned
+    (beta goes on from where it was to 1 at the new end) instead of the checkpoint being refused."""
+    cfg = tiny_config(env="ssoc-test/GoalLine-v0", algo="sac-her", steps=200, learning_starts=50, checkpoint_every=50)
+    first = Trainer(cfg, tmp_path / "run", progress=False)
+    first.train()
+    first.close()
+    assert first.agent.buffer.beta == 1.0
+    longer = Trainer(replace(cfg, steps=400), tmp_path / "run", resume=True, progress=False)
+    assert longer.step == 200 and longer.agent.buffer.beta == 1.0
+    longer.train()
+    longer.close()
+    assert longer.step == 400 and longer.agent.buffer.beta == 1.0

@@ -452,6 +452,38 @@ def test_per_importance_weights_by_hand() -> None:
     assert rb.beta == 1.0
 
 
+def test_per_new_beta_steps_on_load_continues_from_the_beta_reached() -> None:
+    """A run resumed with a larger budget: beta goes on from where it was, linearly to 1 at the new
+    beta_steps (no jump back), through a second resume too; other PER settings must still match."""
+    rb = _vector_buffer(5, 10, PERConfig(alpha=0.6, beta0=0.4, beta_steps=10))
+    for _ in range(5):
+        rb.sample(2)
+    assert rb.beta == pytest.approx(0.7)
+    longer = _vector_buffer(5, 10, PERConfig(alpha=0.6, beta0=0.4, beta_steps=25))
+    longer.load_state_dict(rb.state_dict())
+    assert longer.beta == pytest.approx(0.7)  # with beta_steps=25 from the start it would be 0.52
+    longer.sample(2)
+    kept = _vector_buffer(5, 10, PERConfig(alpha=0.6, beta0=0.4, beta_steps=25))
+    kept.load_state_dict(longer.state_dict())  # same beta_steps again: the re-planned schedule is kept
+    seen = [kept.beta]
+    for _ in range(19):
+        kept.sample(2)
+        seen.append(kept.beta)
+    np.testing.assert_allclose(seen, 0.7 + 0.3 * np.arange(1, 21) / 20)  # 1 exactly at call 25
+    fresh = _vector_buffer(5, 10, PERConfig(alpha=0.6, beta0=0.4, beta_steps=25))
+    for _ in range(10):
+        fresh.sample(2)
+    same = _vector_buffer(5, 10, PERConfig(alpha=0.6, beta0=0.4, beta_steps=25))
+    same.load_state_dict(fresh.state_dict())
+    assert same.beta == pytest.approx(0.4 + 0.6 * 10 / 25)  # never re-planned: the original schedule
+    shorter = _vector_buffer(5, 10, PERConfig(alpha=0.6, beta0=0.4, beta_steps=3))
+    shorter.load_state_dict(rb.state_dict())  # budget already spent: beta 1 from here
+    assert shorter.beta == 1.0
+    other_alpha = _vector_buffer(5, 10, PERConfig(alpha=0.5, beta0=0.4, beta_steps=25))
+    with pytest.raises(ValueError, match="prioritized"):
+        other_alpha.load_state_dict(rb.state_dict())
+
+
 def test_per_update_priorities_new_max_and_eviction() -> None:
     per = PERConfig(alpha=1.0, beta0=0.4, beta_steps=100)
     rb = _vector_buffer(4, 6, per)

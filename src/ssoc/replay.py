@@ -65,8 +65,10 @@ within each. Importance weights are ``w_i = (N P(i))^-beta / max_j w_j`` with th
 sampleable transitions of the buffer** (i.e. from the smallest probability, kept in a min tree, as in
 Schaul et al.'s Algorithm 1 and OpenAI Baselines), not over the batch, so ``w_i = (p_i / p_min)^(-alpha
 beta)`` and ``0 < w_i <= 1``. ``beta`` grows linearly from ``beta0`` to 1 over ``beta_steps`` calls of
-:meth:`ReplayBuffer.sample` (the count is saved in :meth:`ReplayBuffer.state_dict`). Slots that are not
-sampleable (never written, or evicted) have priority 0 and are never drawn.
+:meth:`ReplayBuffer.sample` (the count is saved in :meth:`ReplayBuffer.state_dict`). A state loaded into a
+buffer with another ``beta_steps`` (a run resumed with a new budget) continues from the beta it had reached,
+linearly to 1 at the new ``beta_steps``, so beta never jumps. Slots that are not sampleable (never written,
+or evicted) have priority 0 and are never drawn.
 
 The sum tree and min tree (:class:`SumTree`, :class:`MinTree`) are implemented here in numpy with
 vectorised batch search and update (``O(log n)`` per element). No maintained package offers just the
@@ -114,7 +116,8 @@ class PERConfig:
     Args:
         alpha: priority exponent (0 = uniform sampling).
         beta0: initial importance-sampling exponent, annealed linearly to 1.
-        beta_steps: number of :meth:`ReplayBuffer.sample` calls over which beta reaches 1.
+        beta_steps: number of :meth:`ReplayBuffer.sample` calls over which beta reaches 1 (the only setting
+            a loaded state may differ in; see the module docstring).
         eps: added to ``|td error|`` so that no transition gets probability 0.
     """
 
@@ -514,6 +517,7 @@ class ReplayBuffer:
             self._min = MinTree(self.capacity)
             self._max_priority = 1.0
             self._sample_calls = 0
+            self._beta_anchor = (0, float(self.per.beta0))  # (sample calls, beta) the linear schedule starts at
 
     # ---------------------------------------------------------------------------------------------- info
 
@@ -531,8 +535,16 @@ class ReplayBuffer:
         """Importance-sampling exponent the next :meth:`sample` call uses (prioritized mode only)."""
         if self.per is None:
             raise AttributeError("beta is only defined for prioritized buffers")
-        frac = min(1.0, self._sample_calls / self.per.beta_steps)
-        return self.per.beta0 + (1.0 - self.per.beta0) * frac
+        return self._beta_at(self._sample_calls, self.per.beta_steps, self._beta_anchor)
+
+    @staticmethod
+    def _beta_at(calls: int, beta_steps: int, anchor: tuple[int, float]) -> float:
+        """Linear from ``anchor`` = (calls0, beta_0) to 1 at ``beta_steps`` calls, then 1."""
+        calls0, beta0 = anchor
+        if beta_steps <= calls0:
+            return 1.0
+        frac = min(1.0, (calls - calls0) / (beta_steps - calls0))
+        return beta0 + (1.0 - beta0) * frac
 
     @property
     def nbytes(self) -> int:
@@ -840,6 +852,7 @@ class ReplayBuffer:
                 "min": _t(self._min._tree),
                 "max_priority": self._max_priority,
                 "sample_calls": self._sample_calls,
+                "beta_anchor": list(self._beta_anchor),
             }
         return sd
 
@@ -848,9 +861,14 @@ class ReplayBuffer:
         sd = state_dict
         if sd.get("version") != _STATE_VERSION:
             raise ValueError(f"unsupported replay state_dict version {sd.get('version')!r}")
-        config = self._config()
-        if sd["config"] != config:
-            diff = sorted(k for k in config if sd["config"].get(k) != config[k])
+        config, saved = self._config(), dict(sd["config"])
+        saved_beta_steps = None
+        if self.per is not None and saved.get("prioritized") is not None:
+            saved_per = list(saved["prioritized"])  # [alpha, beta0, beta_steps, eps]
+            saved_beta_steps = int(saved_per[2])
+            saved["prioritized"] = saved_per[:2] + [int(self.per.beta_steps)] + saved_per[3:]
+        if saved != config:
+            diff = sorted(k for k in config if saved.get(k) != config[k])
             raise ValueError(f"replay state_dict was saved by a differently configured buffer (differs: {diff})")
         for name, dst in (
             ("actions", self._actions),
@@ -896,3 +914,8 @@ class ReplayBuffer:
             _copy_into(self._min._tree, per["min"], "per.min")
             self._max_priority = float(per["max_priority"])
             self._sample_calls = int(per["sample_calls"])
+            calls0, beta_0 = per.get("beta_anchor", (0, self.per.beta0))  # states saved before the key existed
+            anchor = (int(calls0), float(beta_0))
+            if saved_beta_steps != self.per.beta_steps:  # a new budget: go on from the beta reached so far
+                anchor = (self._sample_calls, self._beta_at(self._sample_calls, saved_beta_steps, anchor))
+            self._beta_anchor = anchor
