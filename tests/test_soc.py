@@ -60,6 +60,51 @@ def test_critic_target_by_hand(monkeypatch):
     torch.testing.assert_close(y, torch.tensor(expected, dtype=torch.float32))
 
 
+def test_update_regresses_on_the_arrival_target_and_moves_beta_by_the_advantage(monkeypatch):
+    """The critic loss of ``update`` is the squared error to r + gamma (1 - terminated) U(s', o_t), with
+    Q_Omega(s', .) from the *target* critics and truncated samples bootstrapped; its termination step lowers
+    beta(s', o_t) where Q_Omega(s', o_t) - V_Omega(s') + xi > 0 and raises it elsewhere."""
+    torch.manual_seed(0)
+    learner = tiny(BOX, n=2, option_temperature=0.5, termination_margin=0.05)
+    q = torch.tensor([[1.0, 0.0], [-1.0, 2.0], [0.5, 0.5], [0.0, 3.0]])  # Q_Omega(s', o)
+    beta_logits = torch.zeros(4, 2, requires_grad=True)  # beta(s', o) = 0.5 everywhere, as a leaf we can watch
+
+    def option_values(s_actor, s_critic, critic):
+        assert critic is learner.target_critic
+        return q
+
+    monkeypatch.setattr(learner, "option_values", option_values)
+    monkeypatch.setattr(learner, "termination_probs", lambda s: torch.sigmoid(beta_logits))
+    option = torch.tensor([0, 1, 1, 0])
+    batch = {
+        "obs": {"obs": torch.randn(4, 3)},
+        "next_obs": {"obs": torch.randn(4, 3)},
+        "action": torch.tensor([[0.5], [-1.0], [0.0], [1.5]]),
+        "reward": torch.tensor([0.5, -1.0, 0.0, 0.2]),
+        "terminated": torch.tensor([0.0, 1.0, 0.0, 0.0]),
+        "truncated": torch.tensor([0.0, 0.0, 1.0, 0.0]),  # bootstraps all the same
+        "weights": torch.ones(4),
+        "extras": {OPTION_KEY: option.float()},
+    }
+    with torch.no_grad():
+        s = learner.encoder(batch["obs"])
+        q1, q2 = learner.critic(s, learner.to_unit_action(batch["action"]), learner.onehot(option))
+    m = learner.update(batch)
+
+    qn = q.numpy().astype(np.float64)
+    pi = np.exp(qn / 0.5) / np.exp(qn / 0.5).sum(1, keepdims=True)
+    v = (pi * qn).sum(1)
+    q_o = qn[range(4), option.numpy()]
+    y = batch["reward"].numpy() + 0.99 * (1 - batch["terminated"].numpy()) * (0.5 * q_o + 0.5 * v)
+    q1n, q2n = q1.numpy().astype(np.float64), q2.numpy().astype(np.float64)
+    assert np.isclose(m["critic_loss"], 0.5 * (((q1n - y) ** 2).mean() + ((q2n - y) ** 2).mean()), rtol=1e-5)
+    # termination: gradient of mean[(1 - d) beta (A + xi)] w.r.t. the logit of beta(s', o_t), beta = 0.5
+    grad = beta_logits.grad.numpy()
+    expected = (1 - batch["terminated"].numpy()) * 0.25 * (q_o - v + 0.05) / 4
+    torch.testing.assert_close(grad[range(4), option.numpy()], expected.astype(np.float32))
+    assert not grad[range(4), 1 - option.numpy()].any()  # the options not stored get no termination gradient
+
+
 @pytest.mark.parametrize(
     "q_omega, falls",
     [

@@ -218,16 +218,26 @@ class SOCLearner(nn.Module):
             _, v_omega = self.option_policy(q_omega)
         return q_omega, v_omega, s_next
 
+    def arrival_terms(self, next_obs: dict, option: torch.Tensor) -> dict[str, torch.Tensor]:
+        """What the critic target and the termination loss need at s' for the stored option o_t:
+        ``q_all`` Q_Omega(s', .) (B, n), ``q_omega`` Q_Omega(s', o_t), ``v_omega`` V_Omega(s') (no gradient)
+        and ``beta`` beta(s', o_t), which keeps its gradient for the termination loss."""
+        q_all, v_omega, s_next = self.next_state_values(next_obs)
+        idx = option.long().view(-1, 1)
+        beta = self.termination_probs(self._termination_features(next_obs, s_next)).gather(1, idx).squeeze(1)
+        return {"q_all": q_all, "q_omega": q_all.gather(1, idx).squeeze(1), "v_omega": v_omega, "beta": beta}
+
+    def td_target(self, reward: torch.Tensor, terminal: torch.Tensor, terms: dict[str, torch.Tensor]) -> torch.Tensor:
+        """y = r + gamma (1 - d) U(s', o) with U(s', o) = (1 - beta) Q_Omega(s', o) + beta V_Omega(s')."""
+        u = arrival_value(terms["q_omega"], terms["v_omega"], terms["beta"].detach())
+        return reward + self.cfg.gamma * (1.0 - terminal) * u
+
     @torch.no_grad()
     def critic_target(
         self, next_obs: dict, reward: torch.Tensor, terminal: torch.Tensor, option: torch.Tensor
     ) -> torch.Tensor:
-        """y = r + gamma (1 - d) U(s', o) with U(s', o) = (1 - beta) Q_Omega(s', o) + beta V_Omega(s')."""
-        q_omega, v_omega, s_next = self.next_state_values(next_obs)
-        idx = option.long().view(-1, 1)
-        beta = self.termination_probs(self._termination_features(next_obs, s_next)).gather(1, idx).squeeze(1)
-        u = arrival_value(q_omega.gather(1, idx).squeeze(1), v_omega, beta)
-        return reward + self.cfg.gamma * (1.0 - terminal) * u
+        """The critics' regression target y (see ``td_target``); ``update`` computes the same."""
+        return self.td_target(reward, terminal, self.arrival_terms(next_obs, option))
 
     # ------------------------------------------------------------------ acting
     @torch.no_grad()
@@ -264,15 +274,13 @@ class SOCLearner(nn.Module):
         obs, next_obs, act = batch["obs"], batch["next_obs"], batch["action"]
         r, done, w = batch["reward"], batch["terminated"], batch["weights"]
         option = batch["extras"][OPTION_KEY].long()
-        idx = option.view(-1, 1)
         oh = self.onehot(option)
         alpha = self.log_alpha.detach().exp()
 
         # critic: Q_U(s, o_t, a_t) -> r + gamma (1 - d) U(s', o_t)
-        q_all, v_next, s_next = self.next_state_values(next_obs)
-        q_omega_next = q_all.gather(1, idx).squeeze(1)
-        beta_next = self.termination_probs(self._termination_features(next_obs, s_next)).gather(1, idx).squeeze(1)
-        y = r + cfg.gamma * (1.0 - done) * arrival_value(q_omega_next, v_next, beta_next.detach())
+        terms = self.arrival_terms(next_obs, option)
+        q_all, q_omega_next, v_next, beta_next = terms["q_all"], terms["q_omega"], terms["v_omega"], terms["beta"]
+        y = self.td_target(r, done, terms)
         s = self.encoder(obs)
         if self.discrete:
             q1_all, q2_all = self.critic(s, oh)
