@@ -223,3 +223,22 @@ def test_soc_train_eval_resume_round_trip(tmp_path):
     for k in a:
         assert torch.equal(a[k], b[k]), k
     assert full.agent.episode_info() == resumed.agent.episode_info()
+
+
+def test_option_is_drawn_afresh_at_every_episode_start(monkeypatch):
+    """Where beta never terminates, the only new draws are at resets: an episode must not inherit the
+    previous episode's option."""
+    agent = soc_agent()
+    monkeypatch.setattr(agent.learner, "termination_probs", lambda s: torch.zeros(s.shape[0], 2))
+    draws = iter([0, 1, 0])
+    calls = []
+
+    def draw(feats, greedy):
+        calls.append(1)
+        return next(draws)
+
+    monkeypatch.setattr(agent, "_draw_option", draw)
+    assert play(agent, 4) == [0] * 4
+    assert play(agent, 3) == [1] * 3
+    assert play(agent, 2) == [0] * 2
+    assert len(calls) == 3  # one draw per episode, none within

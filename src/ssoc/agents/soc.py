@@ -14,10 +14,12 @@ soft values (Haarnoja et al. 2018) for the intra-option policies. The definition
 * policy over options:        pi_Omega(o | s) = softmax_o(Q_Omega(s, o) / alpha_Omega), alpha_Omega fixed
   (``soc_option_temperature``);
 * value over options:         V_Omega(s) = sum_o pi_Omega(o | s) Q_Omega(s, o), the expectation under the
-  softmax we actually execute. We do not use the log-sum-exp alpha_Omega log sum_o exp(Q_Omega/alpha_Omega):
-  that is the value *including* an entropy bonus for the option choice, which is >= max_o Q_Omega, so the
-  advantage Q_Omega - V_Omega would be negative for every option and the termination gradient would push
-  beta up everywhere (the "switch every step" failure mode) unless xi > alpha_Omega log n;
+  softmax we execute (in the critic target both come from the target critics, so it is the softmax of the
+  slowly trailing copy, as SAC's soft value uses the target critics). We do not use the log-sum-exp
+  alpha_Omega log sum_o exp(Q_Omega/alpha_Omega): that is the value *including* an entropy bonus for the
+  option choice, which is >= max_o Q_Omega, so the advantage Q_Omega - V_Omega would be negative for every
+  option and the termination gradient would push beta up everywhere (the "switch every step" failure mode)
+  unless xi > alpha_Omega log n;
 * value on arrival:           U(s', o) = (1 - beta(s', o)) Q_Omega(s', o) + beta(s', o) V_Omega(s');
 * critic target:              y = r + gamma (1 - d) U(s', o_t), Q_Omega and V_Omega from the target critics
   (and the current actor, as in SAC), beta from the current termination network, all without gradient;
