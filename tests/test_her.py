@@ -177,6 +177,27 @@ def test_prioritized_replay_is_wired():
     assert (seen[-1] < 1.0).any() and (seen[-1] > 0).all()  # importance weights reach the critic loss
 
 
+def test_priorities_go_to_the_sampled_transitions():
+    """Each sampled transition gets p = (|td| + eps)^alpha from the TD error the learner returned for it."""
+    agent = her_agent(learning_starts=10_000, batch_size=6)
+    for goal, push in [(0, 1.0), (1, -1.0), (0, -1.0)]:
+        run_episode(agent, goal, push)
+    sampled = []
+    sample = agent.buffer.sample
+    agent.buffer.sample = lambda n: sampled.append(sample(n)) or sampled[-1]
+    td = np.array([0.3, -2.0, 0.0, 1.5, -0.7, 4.0])
+    agent.learner.update = lambda batch: {"td_error": torch.tensor(td, dtype=torch.float32)}
+    agent._update()
+    idx = sampled[0].indices
+    last = {int(i): k for k, i in enumerate(idx)}  # for a repeated index the last error wins
+    want = {i: (abs(float(np.float32(td[k]))) + agent.per.eps) ** agent.per.alpha for i, k in last.items()}
+    got = agent.buffer.priorities()
+    for i, w in want.items():
+        assert got[i] == pytest.approx(w, rel=1e-6), i
+    untouched = np.setdiff1d(np.arange(len(agent.buffer)), idx)
+    np.testing.assert_allclose(got[untouched], 1.0)  # the others keep the initial max priority
+
+
 def test_her_train_eval_resume_round_trip(tmp_path):
     cfg = tiny_config(env="ssoc-test/GoalLine-v0", algo="sac-her", steps=300, learning_starts=50, checkpoint_every=50)
     full, resumed = full_and_resumed(cfg, tmp_path, stop_after=170)
