@@ -127,3 +127,30 @@ def test_riverraid_target_entropy_makes_alpha_fall_monotonically():
         learner.update(batch(3, torch.tensor([0, 3, 5])))
         alphas.append(learner.alpha)
     assert all(b < a for a, b in zip(alphas, alphas[1:], strict=False))
+
+
+def test_sac_agent_evaluation_follows_eval_deterministic():
+    # The Duckietown presets sample at evaluation (paper, Duckietown setup); plain SAC must obey the field like
+    # SSOC, SOC and HER do, or the SAC baseline is scored under a different rule than SSOC.
+    from ssoc.agents import make_agent
+
+    assert build_config("duckietown-sac").eval_deterministic is False
+    obs_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+    act_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    obs = np.zeros(3, np.float32)
+    for deterministic in (True, False):
+        cfg = build_config(
+            None,
+            {
+                "env": "ssoc/Drift-v0",
+                "algo": "sac",
+                "eval_deterministic": deterministic,
+                "mlp_hidden": [8],
+                "hidden": [8],
+                "learning_starts": 0,
+            },
+        )
+        torch.manual_seed(0)
+        agent = make_agent(cfg, obs_space, act_space)
+        actions = {float(agent.act(obs, explore=False)[0]) for _ in range(5)}
+        assert (len(actions) == 1) is deterministic

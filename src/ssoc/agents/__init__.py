@@ -34,6 +34,7 @@ def make_agent(cfg: RunConfig, observation_space: gym.Space, action_space: gym.S
             train_every=cfg.train_every,
             gradient_steps=cfg.gradient_steps,
             buffer_tail=cfg.buffer_tail,
+            eval_deterministic=cfg.eval_deterministic,
             seed=cfg.seed,
             device=cfg.device,
         )

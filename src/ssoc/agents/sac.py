@@ -262,7 +262,8 @@ class SACLearner(nn.Module):
 
 class SACAgent:
     """SAC with a replay buffer: random actions for ``learning_starts`` steps, then ``gradient_steps``
-    updates every ``train_every`` environment steps."""
+    updates every ``train_every`` environment steps. Evaluation acts with the policy mean (argmax for
+    discrete actions) when ``eval_deterministic``, else samples (the paper's Duckietown rule)."""
 
     name = "sac"
 
@@ -277,10 +278,12 @@ class SACAgent:
         train_every: int = 1,
         gradient_steps: int = 1,
         buffer_tail: int | None = None,
+        eval_deterministic: bool = True,
         seed: int = 0,
         device: str | torch.device = "cpu",
     ) -> None:
         self.learner = SACLearner(observation_space, action_space, cfg, device)
+        self.eval_deterministic = eval_deterministic
         self.buffer = ReplayBuffer(observation_space, action_space, buffer_size, tail=buffer_tail, seed=seed)
         self.action_space = action_space
         self.learning_starts, self.train_every, self.gradient_steps = (
@@ -301,7 +304,7 @@ class SACAgent:
     def act(self, obs: object, explore: bool = True) -> np.ndarray | int:
         if explore and self.steps < self.learning_starts:
             return self._random_action()
-        return self.learner.act(obs, deterministic=not explore)
+        return self.learner.act(obs, deterministic=not explore and self.eval_deterministic)
 
     def _random_action(self) -> np.ndarray | int:
         sp = self.action_space
