@@ -83,7 +83,7 @@ def test_action_mapping(lane_env, monkeypatch):
 
 @needs_sim
 def test_reward_minus_one_exactly_when_leaving_the_road(lane_env):
-    """Drive straight from a random start (zigzag_dists is all curves): 0 while the simulator's pose is valid,
+    """Drive straight from a random start (zigzag_dists is mostly curves): 0 while the simulator's pose is valid,
     -1 and terminated on the first step whose pose is invalid (the simulator's own check)."""
     env = lane_env
     sim = env.unwrapped.sim

@@ -83,7 +83,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "goal_terminations": True,
         "steps": 300_000,
     },
-    # Table V - arrow-goal corridor; no +1 inter-option reward for this task.
+    # Table V - arrow-goal corridor; no +1 inter-option reward for this task (paper). t_min = 16 and the goal
+    # terminations as the instruction task, the only place the paper gives them.
     "corridor-arrows": {
         **_CORRIDOR,
         "env": "ssoc/CorridorArrows-v0",
@@ -119,7 +120,10 @@ PRESETS: dict[str, dict[str, Any]] = {
     "duckietown-no-plus-one": {**_DUCKIETOWN, "inter_option_reward": False, "steps": 300_000},
     "duckietown-sac": {**_DUCKIETOWN, "algo": "sac", "steps": 300_000},
     # Table VI - Duckietown with arrow signs, 3 goals: K = 6, gamma_beta = 0.97. Table VI lists only the SAC
-    # settings; t_min, the goal terminations and no +1 reward follow the corridor arrow task (Table V).
+    # settings. No +1 reward as the paper's corridor arrow task; t_min = 16 and the goal terminations as its
+    # instruction task (the only place the paper gives them); 2 options is our choice. The paper's crop (kept
+    # here) cuts the arrow glyphs and leaves the signs' AprilTags (docs/envs.md); env_kwargs
+    # {"crop_rows": [0, 90]} keeps the glyphs.
     "duckietown-arrows": {
         **_DUCKIETOWN,
         "env": "ssoc/DuckietownArrows-v0",

@@ -8,9 +8,9 @@ the installed package. This module never imports torch or the agents.
 
 ``ssoc/Duckietown-v0`` (:class:`DuckietownEnv`):
 
-- **Map**: ``zigzag_dists``, a closed loop made almost only of curves, several of them back to back (S-bends
-  with no straight tile between: the paper's "multiple immediate turns"), with buses and trucks beside the road
-  as distractors. Each episode starts at a random pose in a random drivable tile (the simulator's own sampler:
+- **Map**: ``zigzag_dists``, a closed loop of 14 curve and 12 straight tiles, several curves back to back
+  (S-bends with no straight tile between: the paper's "multiple immediate turns"), with buses and trucks beside
+  the road as distractors. Each episode starts at a random pose in a random drivable tile (the simulator's own sampler:
   within +-60 degrees of the lane direction). Domain randomisation is off by default (``domain_rand=False``;
   the paper does not mention it), so a seed fixes the episode.
 - **Action**: ``Box(-1, 1, (1,))``, the steering value (the policy's tanh output). It is scaled by
@@ -25,8 +25,9 @@ the installed package. This module never imports torch or the agents.
   (``terminated``); ``0`` on every other step. The simulator's own shaped reward is discarded. The time limit
   (1500 steps, 50 s of driving) truncates.
 - **Observation**: the 160x120 RGB camera image, converted to gray (BT.601, :func:`ssoc.envs.wrappers.rgb_to_gray`)
-  and cropped to rows 30..119: the top 30 rows show the sky and the horizon (background only, far beyond the
-  road), leaving ``(90, 160, 1)`` ``uint8``. ``render()`` (``render_mode="rgb_array"``) returns the RGB image.
+  and cropped to rows 30..119: row 30 lies at the horizon, so the top 30 rows show the sky and the parts of
+  objects higher than the camera (0.108 m: houses, trees, the upper half of signs), while the road lies in the
+  rows kept, leaving ``(90, 160, 1)`` ``uint8``. ``render()`` (``render_mode="rgb_array"``) returns the RGB image.
 
 ``ssoc/DuckietownArrows-v0`` (:class:`DuckietownArrowsEnv`): see its docstring.
 

@@ -3,7 +3,8 @@
 All wrappers act on a single image, which is either the whole observation (a ``Box`` of shape
 ``(H, W, C)`` or ``(H, W)``) or the entry ``key`` (default ``"image"``) of a ``Dict`` observation. Other
 ``Dict`` entries (``"instruction"``, ``"goal"``, ...) pass through untouched, so the wrappers compose in any
-order, e.g. ``FrameStack(GrayScale(Crop(env, rows=(30, 120))), k=4)`` for Duckietown.
+order, e.g. ``FrameStack(GrayScale(Crop(env, rows=(30, 120))), k=4)`` on an RGB 120x160 camera env (the
+registered ``ssoc/Duckietown-v0`` already returns gray, cropped frames).
 
 - :class:`GrayScale`: RGB ``(H, W, 3)`` -> luma ``(H, W, 1)`` uint8 (ITU-R BT.601 weights, bit-exact with
   OpenCV's ``cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)``, the preprocessing of Mnih et al.).
