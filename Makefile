@@ -6,11 +6,11 @@ STAMP := $(VENV)/.installed
 # torch is pinned in the install step (a CPU build lies on local disk; an unpinned torch pulls CUDA).
 TORCH_PIN ?= torch==2.13.0
 
-# Gym-Duckietown (optional, non-commercial licence) pins numpy 1.x, so it gets its own venv (docs/envs.md).
+# Gym-Duckietown (extra `duckietown`, non-commercial licence) pins numpy 1.x, so it gets its own venv
+# (docs/envs.md).
 DT_VENV := .venv-duckietown
 DT_PY := $(DT_VENV)/bin/python
 DT_STAMP := $(DT_VENV)/.installed
-DT_PINS ?= duckietown-gym-daffy==6.1.34 numpy==1.23.5 pyglet==1.5.31 "opencv-python<4.11"
 
 .PHONY: demo test lint venv duckietown clean
 
@@ -26,8 +26,8 @@ $(STAMP): $(PY) pyproject.toml
 $(DT_STAMP): pyproject.toml
 	$(PYTHON) -m venv $(DT_VENV)
 	$(DT_PY) -m pip install -q --upgrade pip
-	$(DT_PY) -m pip install -q $(DT_PINS) "gymnasium>=1.0" "$(TORCH_PIN)" tqdm tensorboard pytest
-	$(DT_PY) -m pip install -q --no-deps -e .
+	$(DT_PY) -m pip install -q "$(TORCH_PIN)"
+	$(DT_PY) -m pip install -q -e ".[duckietown,dev]" "$(TORCH_PIN)"
 	touch $(DT_STAMP)
 
 duckietown: $(DT_STAMP)
