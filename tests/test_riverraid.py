@@ -114,6 +114,31 @@ def test_seeding_is_reproducible():
         b.close()
 
 
+def test_seeds_differ_through_sticky_actions_only():
+    # A seed that was silently ignored would pass the test above. River Raid itself is deterministic, so the
+    # seed can only act through ALE's sticky actions: two seeds differ with them and agree without them.
+    def roll(e, seed):
+        obs, _ = e.reset(seed=seed)
+        out = [obs]
+        for t in range(80):
+            obs, r, term, *_ = e.step((2, 3)[(t // 8) % 2])  # RIGHT / LEFT in blocks of 8 steps
+            out.append(obs)
+            if term:
+                break
+        return out
+
+    def same(x, y):
+        return len(x) == len(y) and all(np.array_equal(a, b) for a, b in zip(x, y, strict=True))
+
+    sticky, plain = RiverRaidEnv(), RiverRaidEnv(repeat_action_probability=0.0)
+    try:
+        assert not same(roll(sticky, 0), roll(sticky, 1))
+        assert same(roll(plain, 0), roll(plain, 1))
+    finally:
+        sticky.close()
+        plain.close()
+
+
 def test_check_env_and_make_env():
     from gymnasium.utils.env_checker import check_env
 
