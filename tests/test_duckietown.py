@@ -197,3 +197,19 @@ def test_arrows_offroad_and_driving_reward(arrows_env):
             break
     assert terminated and info["offroad"] and not info["success"]
     assert rewards[-1] == -1.0 and all(r == 0.0 for r in rewards[:-1])
+
+
+@needs_sim
+def test_arrows_seeding(arrows_env):
+    """A seed fixes the drawn goal, the start jitter and so the images; goals are drawn uniformly over seeds."""
+    env = arrows_env
+
+    def start(seed):
+        obs, info = env.reset(seed=seed)
+        return info["goal"], tuple(info["position"]), info["heading"], obs["image"]
+
+    a, b = start(11), start(11)
+    assert a[:3] == b[:3] and np.array_equal(a[3], b[3])
+    starts = [start(s) for s in range(12)]
+    assert len({s[1] for s in starts}) == 12  # jittered start positions
+    assert {s[0] for s in starts} == {0, 1, 2}  # seeds 0-11 draw all three goals

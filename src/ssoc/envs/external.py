@@ -18,7 +18,10 @@ from ssoc.errors import UserError
 __all__ = ["EXTERNAL_IDS", "MissingExtraError", "ATARI_INSTALL", "DUCKIETOWN_INSTALL"]
 
 ATARI_INSTALL = 'pip install -e ".[atari]" (or `make venv`, which installs it)'
-DUCKIETOWN_INSTALL = "make duckietown, then use .venv-duckietown/bin/python (see docs/envs.md)"
+DUCKIETOWN_INSTALL = (
+    'make duckietown (a venv of its own with the extra: pip install -e ".[duckietown]"), then use '
+    ".venv-duckietown/bin/python (see docs/envs.md)"
+)
 
 
 class MissingExtraError(UserError, ImportError):
