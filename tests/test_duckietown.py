@@ -213,3 +213,67 @@ def test_arrows_seeding(arrows_env):
     starts = [start(s) for s in range(12)]
     assert len({s[1] for s in starts}) == 12  # jittered start positions
     assert {s[0] for s in starts} == {0, 1, 2}  # seeds 0-11 draw all three goals
+
+
+# The arrow task's routes as tiles with the direction of travel into and out of each (x, z): east, north, ...
+_E, _N, _W, _S = (1, 0), (0, -1), (-1, 0), (0, 1)
+ARROW_ROUTES = {
+    0: [((2, 3), _E, _E), ((3, 3), _E, _N), ((3, 2), _N, _N), ((3, 1), _N, _W), ((2, 1), _W, _W)],  # left, left
+    1: [((2, 3), _E, _E), ((3, 3), _E, _N), ((3, 2), _N, _N), ((3, 1), _N, _E), ((4, 1), _E, _E)],  # left, right
+    2: [((2, 3), _E, _E), ((3, 3), _E, _S), ((3, 4), _S, _S), ((3, 5), _S, _W), ((2, 5), _W, _W)],  # right, right
+}
+
+
+def _route_waypoints(sim, route, n=20):
+    """Points along the right-lane centre of a route: in each tile, the simulator's lane curve (cubic Bezier)
+    that enters and leaves in the route's directions; then one tile straight on past the last."""
+
+    def unit(v):
+        return v / np.linalg.norm(v)
+
+    pts = []
+    for (i, j), d_in, d_out in route:
+        curves = sim._get_tile(i, j)["curves"][:, :, [0, 2]]  # (curve, control point, (x, z))
+        c = max(curves, key=lambda c: unit(c[1] - c[0]) @ d_in + unit(c[3] - c[2]) @ d_out)
+        t = np.linspace(0.0, 1.0, n, endpoint=False)[:, None]
+        pts.append((1 - t) ** 3 * c[0] + 3 * t * (1 - t) ** 2 * c[1] + 3 * t**2 * (1 - t) * c[2] + t**3 * c[3])
+    pts.append(c[3] + np.outer(np.linspace(0.0, TS, n), route[-1][2]))
+    return np.concatenate(pts)
+
+
+def _drive_route(env, route, lookahead=0.15):
+    """Pure pursuit on the route's lane centre until the episode ends; returns (rewards, last info, tiles)."""
+    sim = env.unwrapped.sim
+    wps = _route_waypoints(sim, route)
+    k, rewards, tiles = 0, [], []
+    while True:
+        pos = np.array((sim.cur_pos[0], sim.cur_pos[2]))
+        k += int(np.argmin(np.linalg.norm(wps[k : k + 40] - pos, axis=1)))  # progress along the route
+        target = next((p for p in wps[k:] if np.linalg.norm(p - pos) >= lookahead), wps[-1])
+        dx, dz = target - pos
+        alpha = np.angle(np.exp(1j * (np.arctan2(-dz, dx) - sim.cur_angle)))  # > 0: target to the left
+        # curvature 2 sin(alpha) / lookahead at ~0.24 m/s; action 1 turns at ~2.2 rad/s
+        steer = np.clip(0.24 * 2 * np.sin(alpha) / lookahead / 2.2, -1.0, 1.0)
+        _, r, terminated, truncated, info = env.step(np.array([steer], np.float32))
+        rewards.append(r)
+        if not tiles or tiles[-1] != info["tile"]:
+            tiles.append(info["tile"])
+        if terminated or truncated:
+            return rewards, info, tiles
+
+
+@needs_sim
+@pytest.mark.parametrize(("route", "goal"), [(0, 0), (1, 1), (2, 2), (1, 0)])
+def test_arrows_routes_reach_their_goals(arrows_env, route, goal, record_property):
+    """A scripted driver following goal ``route``'s turns (ROUTES / the docstring) through the tiles of its
+    path reaches that goal's window within the time limit, never off the road: +1 when it is the episode's
+    goal, -0.5 when the episode asks for another (route 1 with goal 0)."""
+    env = arrows_env
+    env.reset(seed=0, options={"goal": goal})
+    rewards, info, tiles = _drive_route(env, ARROW_ROUTES[route])
+    record_property("steps", len(rewards))
+    assert tiles == [tile for tile, _, _ in ARROW_ROUTES[route]]
+    assert not info["offroad"] and info["goal_reached"] == route and info["goal"] == goal
+    assert info["success"] == (route == goal)
+    assert rewards[-1] == (1.0 if route == goal else -0.5) and all(r == 0.0 for r in rewards[:-1])
+    assert len(rewards) < 500  # ended by the goal window, not truncated by the time limit
