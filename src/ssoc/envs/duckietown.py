@@ -297,7 +297,7 @@ class DuckietownArrowsEnv(DuckietownEnv):
     **Rewards** (as the corridor goal tasks): ``+1`` when the robot's centre enters the 0.4 m x 0.4 m window of
     the episode's goal (``info["success"]``), ``-0.5`` for another goal's window, ``-1`` when it leaves the road;
     each ends the episode (``terminated``); ``0`` otherwise. Time limit: 500 steps (a scripted driver needs
-    217-307 steps for the three paths).
+    217-311 steps for the three paths, seeds 0-19).
 
     Observation: ``Dict(image=(90, 160, 1) uint8, goal=(3,) float32 one-hot)``.
     """
