@@ -52,6 +52,11 @@ def test_train_eval_roundtrip_and_bad_checkpoint(tmp_path, capsys):
     assert main(["eval", str(out), "--episodes", "2"]) == 0
     res = json.loads((out / "eval.json").read_text())
     assert res["episodes"] == 2 and len(res["per_episode"]) == 2 and "return_std" in res
+    assert res["deterministic"] is True  # the pendulum preset evaluates the policy mean
+    assert main(["eval", str(out), "--episodes", "2", "--actions", "sample"]) == 0
+    sampled = json.loads((out / "eval-sample.json").read_text())
+    assert sampled["deterministic"] is False and sampled["per_episode"] != res["per_episode"]
+    assert json.loads((out / "eval.json").read_text()) == res  # the run's own evaluation is left alone
     capsys.readouterr()
     assert main(["eval", str(out), "--option-figures"]) == 2
     assert "--option-figures needs an SSOC run" in capsys.readouterr().err

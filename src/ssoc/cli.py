@@ -35,6 +35,13 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--video", type=Path, help="write a video (.mp4 or .gif) of the first episode")
     p.add_argument("--device", help="cpu | cuda")
     p.add_argument(
+        "--actions",
+        choices=("config", "mean", "sample"),
+        default="config",
+        help="evaluation actions: the run's rule (eval_deterministic; default), the policy mean, or sampled; "
+        "with mean or sample the results go to eval-mean.json / eval-sample.json, not eval.json",
+    )
+    p.add_argument(
         "--option-figures",
         action="store_true",
         help="SSOC runs: also write options.json, option_map.png (corridor family) and options.mp4 into RUN_DIR",
@@ -235,12 +242,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise UserError("--episodes must be >= 1")
-    cfg, agent, env = load_agent(args.run_dir, args.device)
+    deterministic = {"config": None, "mean": True, "sample": False}[args.actions]
+    cfg, agent, env = load_agent(args.run_dir, args.device, eval_deterministic=deterministic)
     env.close()
     if args.option_figures and cfg.algo != "ssoc":
         raise UserError(f"--option-figures needs an SSOC run; {args.run_dir} holds {cfg.algo!r}")
-    res = evaluate(agent, cfg, args.episodes, video=args.video)
-    write_json_atomic(Path(args.run_dir) / "eval.json", res)
+    res = {**evaluate(agent, cfg, args.episodes, video=args.video), "deterministic": cfg.eval_deterministic}
+    name = "eval.json" if args.actions == "config" else f"eval-{args.actions}.json"
+    write_json_atomic(Path(args.run_dir) / name, res)
     msg = f"return {res['return_mean']:.3f} +- {res['return_std']:.3f}, length {res['length_mean']:.1f}"
     if "success_rate" in res:
         msg += f", success rate {res['success_rate']:.2f}"

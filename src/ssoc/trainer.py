@@ -407,12 +407,18 @@ class Trainer:
             close_agent()
 
 
-def load_agent(run_dir: str | Path, device: str | None = None) -> tuple[RunConfig, Agent, gym.Env]:
-    """Config, agent (weights from the run's checkpoint) and an environment, for evaluation."""
+def load_agent(
+    run_dir: str | Path, device: str | None = None, eval_deterministic: bool | None = None
+) -> tuple[RunConfig, Agent, gym.Env]:
+    """Config, agent (weights from the run's checkpoint) and an environment, for evaluation.
+
+    ``eval_deterministic`` replaces the run's rule for evaluation actions (policy mean vs. sampled)."""
     run_dir = Path(run_dir)
     cfg = load_run_config(run_dir)
     if device:
         cfg.device = device
+    if eval_deterministic is not None:
+        cfg.eval_deterministic = eval_deterministic
     setup_torch(cfg)
     ck = load_checkpoint(run_dir / "checkpoint.pt", cfg.device)
     env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
