@@ -40,8 +40,10 @@ def length_cell(ev: dict) -> str:
 
 
 def success_cell(ev: dict) -> str:
-    """Evaluation success rate; on goal tasks also the successes per goal (``goal: successes/episodes``)."""
-    rate = f"{ev.get('success_rate', float('nan')):.2f}"
+    """Evaluation success rate ("-" without one); on goal tasks also the successes per goal (``goal: k/n``)."""
+    if ev.get("success_rate") is None:
+        return "-"  # a task without success (River Raid, Duckietown lanes)
+    rate = f"{ev['success_rate']:.2f}"
     per_goal: dict[int, list[bool]] = {}
     for r in ev["per_episode"]:
         if r.get("goal") is not None:
