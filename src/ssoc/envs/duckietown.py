@@ -10,8 +10,8 @@ the installed package. This module never imports torch or the agents.
 
 - **Map**: ``zigzag_dists``, a closed loop of 14 curve and 12 straight tiles, several curves back to back
   (S-bends with no straight tile between: the paper's "multiple immediate turns"), with buses and trucks beside
-  the road as distractors. Each episode starts at a random pose in a random drivable tile (the simulator's own sampler:
-  within +-60 degrees of the lane direction). Domain randomisation is off by default (``domain_rand=False``;
+  the road as distractors. Each episode starts at a random pose in a random drivable tile (the simulator's own
+  sampler: within +-60 degrees of the lane direction). Domain randomisation is off by default (``domain_rand=False``;
   the paper does not mention it), so a seed fixes the episode.
 - **Action**: ``Box(-1, 1, (1,))``, the steering value (the policy's tanh output). It is scaled by
   ``steer_scale`` = 5 (as the paper) and sent, with a constant forward ``speed`` = 0.35, as the simulator's
