@@ -1,7 +1,7 @@
 """Episode lengths of two fixed policies on the trainer's evaluation starts: a constant zero action (straight
 ahead on Duckietown, NOOP on discrete envs) and uniformly random actions.
 
-The trainer's evaluation resets episode ``ep`` with seed ``seed_offset + ep`` (``ssoc.trainer.evaluate``), so
+The trainer's evaluation resets episode ``ep`` with seed ``EVAL_SEED_OFFSET + ep`` (``ssoc.trainer``), so
 the first ``--eval-episodes`` lengths printed here are those of the very starts a run's evaluation uses, and
 tell how much of an evaluation length the start pose alone explains. One JSON line per policy.
 
@@ -11,14 +11,13 @@ tell how much of an evaluation length the start pose alone explains. One JSON li
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 
 import gymnasium as gym
 import numpy as np
 
 import ssoc  # noqa: F401  (registers the ids)
-from ssoc.trainer import evaluate
+from ssoc.trainer import EVAL_SEED_OFFSET
 
 
 def constant_action(space: gym.Space) -> np.ndarray | int:
@@ -34,13 +33,12 @@ def main() -> None:
     p.add_argument("--eval-episodes", type=int, default=5, help="how many of them a run's evaluation uses")
     p.add_argument("--seed", type=int, default=0, help="seed of the random policy")
     args = p.parse_args()
-    seed_offset = inspect.signature(evaluate).parameters["seed_offset"].default
     env = gym.make(args.env)
     env.action_space.seed(args.seed)
     for name in ("zero", "random"):
         lengths = []
         for ep in range(args.episodes):
-            env.reset(seed=seed_offset + ep)
+            env.reset(seed=EVAL_SEED_OFFSET + ep)
             t, done = 0, False
             while not done:
                 a = constant_action(env.action_space) if name == "zero" else env.action_space.sample()

@@ -143,6 +143,9 @@ def load_run_config(run_dir: Path) -> RunConfig:
     return cfg
 
 
+EVAL_SEED_OFFSET = 1_000_003  # evaluation episode ep is reset with seed EVAL_SEED_OFFSET + ep
+
+
 def evaluate(
     agent: Agent,
     cfg: RunConfig,
@@ -150,7 +153,7 @@ def evaluate(
     *,
     env: gym.Env | None = None,
     video: str | Path | None = None,
-    seed_offset: int = 1_000_003,
+    seed_offset: int = EVAL_SEED_OFFSET,
     max_video_episodes: int = 1,
 ) -> dict[str, Any]:
     """Run ``episodes`` evaluation episodes (``explore=False``); the same seeds every time it is called.
