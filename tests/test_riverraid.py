@@ -94,21 +94,24 @@ def test_observation_is_pooled_resized_gray(env):
     assert np.array_equal(env._frames[env._last], env.ale.getScreenGrayscale())
 
 
-def test_seeding_is_reproducible():
-    def roll(e, seed):
-        obs, _ = e.reset(seed=seed)
-        out, rng = [obs], np.random.default_rng(0)
-        for _ in range(60):
-            obs, r, term, *_ = e.step(int(rng.integers(6)))
-            out.append(obs)
-            if term:
-                break
-        return np.stack(out)
+def _roll(env, seed, actions):
+    """Observations from a reset with ``seed`` through ``actions``, stopping at the crash."""
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for a in actions:
+        obs, r, term, *_ = env.step(int(a))
+        out.append(obs)
+        if term:
+            break
+    return np.stack(out)
 
+
+def test_seeding_is_reproducible():
+    actions = np.random.default_rng(0).integers(6, size=60)
     a, b = RiverRaidEnv(), RiverRaidEnv()
     try:
-        assert np.array_equal(roll(a, 7), roll(b, 7))
-        assert np.array_equal(roll(a, 7), roll(a, 7))
+        assert np.array_equal(_roll(a, 7, actions), _roll(b, 7, actions))
+        assert np.array_equal(_roll(a, 7, actions), _roll(a, 7, actions))
     finally:
         a.close()
         b.close()
@@ -117,23 +120,11 @@ def test_seeding_is_reproducible():
 def test_seeds_differ_through_sticky_actions_only():
     # A seed that was silently ignored would pass the test above. River Raid itself is deterministic, so the
     # seed can only act through ALE's sticky actions: two seeds differ with them and agree without them.
-    def roll(e, seed):
-        obs, _ = e.reset(seed=seed)
-        out = [obs]
-        for t in range(80):
-            obs, r, term, *_ = e.step((2, 3)[(t // 8) % 2])  # RIGHT / LEFT in blocks of 8 steps
-            out.append(obs)
-            if term:
-                break
-        return out
-
-    def same(x, y):
-        return len(x) == len(y) and all(np.array_equal(a, b) for a, b in zip(x, y, strict=True))
-
+    actions = [(2, 3)[(t // 8) % 2] for t in range(80)]  # RIGHT / LEFT in blocks of 8 steps
     sticky, plain = RiverRaidEnv(), RiverRaidEnv(repeat_action_probability=0.0)
-    try:
-        assert not same(roll(sticky, 0), roll(sticky, 1))
-        assert same(roll(plain, 0), roll(plain, 1))
+    try:  # array_equal is False for rolls of different lengths too
+        assert not np.array_equal(_roll(sticky, 0, actions), _roll(sticky, 1, actions))
+        assert np.array_equal(_roll(plain, 0, actions), _roll(plain, 1, actions))
     finally:
         sticky.close()
         plain.close()
