@@ -75,6 +75,20 @@ class RunConfig:
     bce_success_label: Literal["zero", "drop"] = "zero"  # truncated rollouts: label 0, or left out ("drop")
     t_min: int = 0  # minimum steps an option runs before switching (goal tasks: 16)
     goal_terminations: bool = False  # wrong-goal = termination, correct goal = non-termination for beta
+    # Who acts among options 1..n (docs/design.md, "Selection rule"): "bottom_up" = the first option i (from 1) whose
+    # nested beta~_{1..i}(s, a_i) says continue, else option n; the same rule picks, in training of option n+1,
+    # between the frozen options and the new one (eq. (beta)). "top_down" = the rule used before 2026-12-16: option
+    # n acts wherever beta~_{1..n}(s, a_n) = 1, otherwise descend from n while beta~_{1..i-1}(s, a_{i-1}) = 0.
+    ssoc_selection: Literal["bottom_up", "top_down"] = "bottom_up"
+    # The new option's uniform-random warm-up and first update wait for `learning_starts` of its *own* transitions
+    # ("own"), or for that many environment steps of the option's training phase ("env", the rule before 2026-12-16)
+    ssoc_warmup: Literal["own", "env"] = "own"
+    # Termination oracle (corridor family only, ssoc.oracle): "off", or "select" = use the oracle's failure
+    # probability in place of beta~ wherever options are selected (training and evaluation), to tell classifier
+    # errors from skill-learning failures. Continuations: how many rollouts per query when actions are sampled.
+    ssoc_oracle: Literal["off", "select"] = "off"
+    oracle_continuations: int = 4
+    oracle_horizon: int = 0  # steps each continuation runs; 0: the gamma_beta horizon (gamma_beta^h < 0.01)
     # Soft Option Critic baseline (algo soc; the number of options is max_options)
     soc_option_temperature: float = 0.1  # alpha_Omega of the policy over options softmax(Q_Omega / alpha_Omega)
     soc_termination_margin: float = 0.01  # xi of the termination loss beta (Q_Omega - V_Omega + xi)
@@ -137,7 +151,12 @@ _FIELD_TYPES = typing.get_type_hints(RunConfig)
 # Fields added after runs existed, with the behaviour those older runs had: a config.json that lacks the field
 # resumes with this value rather than today's default (see ssoc.trainer.load_run_config). All of them concern
 # SSOC's termination learning, so other algorithms' runs are not warned about them.
-LEGACY_VALUES: dict[str, Any] = {"beta_td_on_all_steps": False, "beta_td_next_action": "stored"}
+LEGACY_VALUES: dict[str, Any] = {
+    "beta_td_on_all_steps": False,
+    "beta_td_next_action": "stored",
+    "ssoc_selection": "top_down",
+    "ssoc_warmup": "env",
+}
 
 
 def field_names() -> list[str]:
