@@ -170,6 +170,8 @@ def evaluate(
     n_goals = int(getattr(env.unwrapped, "n_goals", 0) or 0)
     frames: list[np.ndarray] = []
     results = []
+    bind = getattr(agent, "bind_env", None)  # SSOC's termination oracle reads the env's state
+    prev_env = bind(env) if bind is not None else None
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed + seed_offset)
         for ep in range(episodes):
@@ -199,6 +201,8 @@ def evaluate(
             if options:
                 row["option_fraction"] = np.bincount(options).tolist()
             results.append(row)
+    if bind is not None:
+        bind(prev_env)
     if own_env:
         env.close()
     rets = np.array([r["return"] for r in results])
@@ -232,6 +236,8 @@ class Trainer:
         seed_everything(cfg.seed)
         self.env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
         self.agent = make_agent(cfg, self.env.observation_space, self.env.action_space)
+        if hasattr(self.agent, "bind_env"):
+            self.agent.bind_env(self.env)
         self.rng = np.random.default_rng(cfg.seed)
         self.step = self.episode = 0
         self.last_checkpoint = 0
