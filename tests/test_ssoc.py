@@ -7,37 +7,113 @@ import torch
 from conftest import tiny_config
 from ssoc.agents.ssoc import SSOCAgent, balanced_indices, bce_labels, nested_selection, termination_accuracy
 from ssoc.envs.factory import make_env
+from ssoc.replay import ReplayBuffer
 from ssoc.trainer import Trainer, evaluate
 
 
 @pytest.mark.parametrize(
-    "terminate, chosen",
+    "terminate, bottom_up, top_down",
     [
-        ([True], 0),
-        ([False], 0),
-        ([True, True, True], 2),  # nobody handles the state: the newest option acts
-        ([False, False, False], 0),  # descend to the first option
-        ([True, False, False], 1),  # beta~_{1}=1 stops the descent at option 2
-        ([False, True, False], 2),  # beta~_{1,2}=1 stops it at option 3
-        ([False, False, True], 2),  # beta~_{1,2,3}=1: the newest option acts
+        ([True], (0, True), (0, True)),
+        ([False], (0, False), (0, False)),
+        ([True, True, True], (2, True), (2, True)),  # nobody handles the state: the newest option acts
+        ([False, False, False], (0, False), (0, False)),  # option 1 goes on
+        ([True, False, False], (1, False), (1, False)),  # beta~_{1}=1, beta~_{1,2}=0: option 2
+        ([False, True, False], (0, False), (2, False)),  # top-down stops its descent at option 3
+        ([False, False, True], (0, False), (2, True)),  # top-down: beta~_{1,2,3}=1 hands option 3 the state
+        ([True, True, False], (2, False), (2, False)),
     ],
 )
-def test_nested_selection(terminate, chosen):
-    assert nested_selection(terminate) == chosen
+def test_nested_selection(terminate, bottom_up, top_down):
+    assert nested_selection(terminate, "bottom_up") == bottom_up
+    assert nested_selection(terminate, "top_down") == top_down
 
 
-def test_selection_rule_matches_eq_beta():
-    """eq. (beta): option i terminates iff beta~_{1..i-1} = 0 or beta~_{1..i} = 1. With nested classifiers
-    that are monotone (a state handled by 1..i is handled by 1..i+1), exactly the chosen option does not."""
+def test_bottom_up_rule_respects_eq_beta():
+    """eq. (beta): option i may act only where beta~_{1..i-1} = 0 fails, i.e. beta~_{1..i-1} = 1. Under the
+    bottom-up rule that holds for every pattern of classifier outputs, monotone or not; the top-down rule breaks
+    it (option 3 acts at [F, F, T] although options 1..2 handle the state)."""
     for n in range(1, 5):
-        for first_handled in range(n + 1):  # beta~_{1..i} = 0 for i >= first_handled (0-based)
-            term = [i < first_handled for i in range(n)]
-            i = nested_selection(term)
-            beta_i = [(i_ > 0 and not term[i_ - 1]) or term[i_] for i_ in range(n)]
-            if first_handled < n:
-                assert not beta_i[i] and sum(not b for b in beta_i) == 1
-            else:
-                assert i == n - 1
+        for bits in range(2**n):
+            term = [bool(bits >> i & 1) for i in range(n)]
+            i, flag = nested_selection(term, "bottom_up")
+            assert i == 0 or term[i - 1]  # the previous nested classifier says terminate
+            assert all(term[:i])  # ... and so do all before it: no earlier option takes the state
+            assert flag == all(term)
+    assert nested_selection([False, False, True], "top_down")[0] == 2
+
+
+def hand_made_agent(n: int, pattern, **kw) -> SSOCAgent:
+    """An agent with n options whose nested classifiers answer ``pattern(x, i)`` (True = terminate) at state
+    x = obs[0]; each option i proposes the action 0.1 * (i + 1). The last option is the one in training."""
+    cfg = tiny_config(algo="ssoc", max_options=n, learning_starts=0, **kw)
+    env = make_env(cfg.env)
+    agent = SSOCAgent(env.observation_space, env.action_space, cfg)
+    for _ in range(n - 1):
+        agent.current.freeze()
+        agent._begin_option()
+    for i, opt in enumerate(agent.options):
+        opt.learner.act_tensor = lambda o, deterministic=False, i=i: torch.full((1, 1), 0.1 * (i + 1))
+    agent._new_option_action = lambda obs: np.array([0.1 * n], np.float32)
+    agent.asked = []
+
+    def terminates(obs_t, i, a):
+        x = float(next(iter(obs_t.values()))[0, 0])
+        agent.asked.append(i)
+        assert a.item() == pytest.approx(0.1 * (i + 1))  # beta_{1..i+1} is asked at option i+1's own action
+        return pattern(x, i)
+
+    agent._terminates = terminates
+    return agent
+
+
+def _pattern(x: float, i: int) -> bool:
+    # a non-monotone set of classifiers: beta~_{1..i} as bits of a state id in 0..7
+    return bool(int(round(x * 10)) >> i & 1)
+
+
+@pytest.mark.parametrize("rule", ["bottom_up", "top_down"])
+def test_execute_follows_the_selection_rule(rule):
+    agent = hand_made_agent(3, _pattern, ssoc_selection=rule)
+    for sid in range(8):
+        obs = np.array([sid / 10, 1.0], np.float32)
+        a, i, flag = agent.execute(obs)
+        term = [_pattern(sid / 10, j) for j in range(3)]
+        assert (i, flag) == nested_selection(term, rule), sid
+        assert float(a[0]) == pytest.approx(0.1 * (i + 1))
+
+
+def test_bottom_up_asks_only_the_classifiers_it_needs():
+    agent = hand_made_agent(3, _pattern)
+    agent.execute(np.array([0.0, 1.0], np.float32), need_flag=False)  # beta~_1 = 0: option 1, nothing more
+    assert agent.asked == [0]
+    agent.asked.clear()
+    agent.execute(np.array([0.3, 1.0], np.float32), need_flag=False)  # 1 and 1..2 terminate: option 3 acts
+    assert agent.asked == [0, 1]  # beta~_{1..3} is never needed to pick among 3 options
+
+
+def _acting_option_in_training(agent: SSOCAgent, obs: np.ndarray) -> int:
+    agent.begin_episode(training=True)
+    agent.act(obs)
+    return agent.act_info()["option"]
+
+
+@pytest.mark.parametrize("rule", ["bottom_up", "top_down"])
+def test_execution_selects_as_training_did(rule):
+    """Execution with n options must give option n exactly the states option n trained in (Algorithm 1 over the
+    frozen 1..n-1), and give options 1..n-1 the states they got before option n existed. Holds for the default
+    bottom-up rule; the top-down rule (before 2026-12-16) fails it."""
+    mismatches = 0
+    for sid in range(8):
+        obs = np.array([sid / 10, 1.0], np.float32)
+        training3 = _acting_option_in_training(hand_made_agent(3, _pattern, ssoc_selection=rule), obs)
+        executed3 = hand_made_agent(3, _pattern, ssoc_selection=rule).execute(obs)[1]
+        executed2 = hand_made_agent(2, _pattern, ssoc_selection=rule).execute(obs)[1]
+        trained_new = training3 == 2
+        mismatches += (executed3 == 2) != trained_new
+        if not trained_new:
+            mismatches += executed3 != executed2  # the frozen options' choice is unchanged by adding option 3
+    assert (mismatches == 0) == (rule == "bottom_up")
 
 
 def test_bce_labels():
@@ -62,13 +138,13 @@ def test_termination_accuracy_plain_and_balanced():
 
 
 def scripted_agent(**kw) -> SSOCAgent:
-    cfg = tiny_config(algo="ssoc", max_options=2, learning_starts=0, **kw)
+    cfg = tiny_config(**{"algo": "ssoc", "max_options": 2, "learning_starts": 0, **kw})
     env = make_env(cfg.env)
     agent = SSOCAgent(env.observation_space, env.action_space, cfg)
     agent.options[0].freeze()
     agent._begin_option()  # option 2 in training, option 1 frozen
     # frozen options "fail" (terminate) where x > 0.5; they act elsewhere
-    agent.execute = lambda obs, n=None, deterministic=True: (np.array([0.0], np.float32), 0, bool(obs[0] > 0.5))
+    agent.execute = lambda obs, n=None, deterministic=True, **kw: (np.array([0.0], np.float32), 0, bool(obs[0] > 0.5))
     agent._update = lambda: {}
     return agent
 
@@ -218,3 +294,75 @@ def test_ssoc_resume_mid_option_is_exact(tmp_path):
     for a, b in zip(full.agent.options, resumed.agent.options, strict=True):
         for (k, x), y in zip(a.learner.state_dict().items(), b.learner.state_dict().values(), strict=True):
             assert torch.equal(x, y), k
+
+
+def test_new_option_warms_up_on_its_own_transitions():
+    """Options 2+: the uniform-random warm-up and the first update wait for learning_starts transitions of the
+    new option itself (each option is a fresh SAC learner with a fresh replay), not for environment steps."""
+    agent = scripted_agent(learning_starts=3, batch_size=2)
+    agent.current.learner.act = lambda obs, deterministic=False: np.array([0.77], np.float32)
+    updates = []
+    agent._update = lambda: updates.append(agent.own_steps) or {}
+    xs = [0.0, 0.1, 0.2, 0.1, 0.6, 0.7, 0.8, 0.9, 0.95]  # 4 frozen steps, then 4 of the new option
+    agent.begin_episode(training=True)
+    new_actions = []
+    for t in range(len(xs) - 1):
+        obs, nxt = np.array([xs[t], 1.0], np.float32), np.array([xs[t + 1], 1.0], np.float32)
+        a = agent.act(obs)
+        if agent.act_info()["new_option_acts"]:
+            new_actions.append(float(a[0]))
+        agent.observe(obs, a, 0.0, nxt, False, False, {})
+    assert agent.own_steps == 4 and agent.option_steps == 8
+    assert [v == pytest.approx(0.77) for v in new_actions] == [False, False, False, True]
+    assert updates == [3, 4]  # from the new option's 3rd own transition on
+    env_rule = scripted_agent(learning_starts=3, ssoc_warmup="env")
+    env_rule.option_steps, env_rule.own_steps = 3, 0
+    assert not env_rule._warming_up()  # the rule before: 3 env steps of the phase end the warm-up
+
+
+def _xs(buf: ReplayBuffer) -> set[float]:
+    """The first observation entries of every transition in ``buf`` (sampling with replacement until seen)."""
+    seen: set[float] = set()
+    for _ in range(200):
+        seen |= {round(float(x), 1) for x in buf.sample(len(buf)).obs[:, 0]}
+    return seen
+
+
+def test_replay_end_episode_commits_the_staged_tail():
+    space = make_env("ssoc/Drift-v0").observation_space
+    act = make_env("ssoc/Drift-v0").action_space
+    buf = ReplayBuffer(space, act, 100, tail=2, seed=0)
+    o = np.zeros(space.shape, np.float32)
+    for x in (0.1, 0.2, 0.3):
+        buf.add(o + x, np.zeros(1, np.float32), 0.0, o + x, False, False)
+    assert len(buf) == 0 and buf.num_staged == 2
+    buf.end_episode()  # the episode ended elsewhere: its last 2 transitions are the tail
+    assert len(buf) == 2 and buf.num_staged == 0
+    assert _xs(buf) == {0.2, 0.3}  # 0.1 fell out of the tail
+
+
+def test_tail_of_an_episode_that_ends_under_a_frozen_option():
+    """River Raid stores only each episode's last 25 transitions of the new option. When the episode ends while
+    a frozen option acts, the new option's staged steps belong to that episode and are committed with it, not
+    with a later episode's tail."""
+    agent = scripted_agent(buffer_tail=2)
+    play(agent, [0.0, 0.6, 0.7, 0.8, 0.2, 0.1])  # new option at 0.6, 0.7, 0.8; the episode ends under option 1
+    assert len(agent.buffer) == 2 and agent.buffer.num_staged == 0
+    assert _xs(agent.buffer) == {0.7, 0.8}
+    play(agent, [0.9, 0.2])  # the next episode: one transition of the new option, truncated on the spot
+    assert len(agent.buffer) == 3
+
+
+@pytest.mark.parametrize("deterministic", [True, False])
+def test_frozen_options_follow_the_runs_action_rule(deterministic):
+    """One action rule (``eval_deterministic``) for the frozen options in training, the BCE rollouts and
+    evaluation, so that beta's labels describe the policy that is evaluated."""
+    agent = scripted_agent(eval_deterministic=deterministic)
+    asked = []
+    agent.execute = lambda obs, n=None, deterministic=True, **kw: (
+        asked.append(deterministic) or (np.array([0.0], np.float32), 0, False)
+    )
+    play(agent, [0.0, 0.1, 0.2])
+    agent.begin_episode(training=False)
+    agent.act(np.array([0.0, 1.0], np.float32), explore=False)
+    assert asked and set(asked) == {deterministic}

@@ -658,6 +658,15 @@ class ReplayBuffer:
             while self._staged:
                 self._commit(self._staged.popleft())
 
+    def end_episode(self) -> None:
+        """The episode ended without a terminal transition reaching this buffer (e.g. under another policy, as
+        when an SSOC option's episode ends while a frozen option acts): commit the staged tail transitions
+        (``tail`` mode), which are the last ones of this episode, and mark the episode boundary."""
+        if self._staged is not None:
+            while self._staged:
+                self._commit(self._staged.popleft())
+        self._prev_done = True
+
     def _slot_valid(self, slot: int) -> bool:
         return all(store.valid(slot) for store in self._frames.values())
 

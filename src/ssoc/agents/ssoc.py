@@ -114,18 +114,26 @@ class Decision:
     new_acts: bool  # the option being trained acts (beta~_{1..k-1} = 1, or k = 1)
 
 
-def nested_selection(beta_terminate: list[bool]) -> int:
+def nested_selection(beta_terminate: list[bool], rule: str = "bottom_up") -> tuple[int, bool]:
     """Algorithm 2's choice given beta~_{1..i}(s, a_i) for i = 1..n (True = terminate), each evaluated at
-    option i's own proposed action. Returns the 0-based index of the option that acts."""
+    option i's own proposed action. Returns the 0-based index of the option that acts and the flag that
+    :meth:`SSOCAgent.execute` returns with it (see there for both rules)."""
     n = len(beta_terminate)
     if n == 0:
         raise ValueError("no options to choose from")
+    if rule == "bottom_up":
+        for i, term in enumerate(beta_terminate):
+            if not term:
+                return i, False
+        return n - 1, True
+    if rule != "top_down":
+        raise ValueError(f"unknown selection rule {rule!r}")
     i = n - 1
     if beta_terminate[i]:
-        return i  # even the newest nested classifier says terminate: the newest option acts
+        return i, True  # even the newest nested classifier says terminate: the newest option acts
     while i > 0 and not beta_terminate[i - 1]:
         i -= 1
-    return i
+    return i, False
 
 
 def bce_labels(length: int, failed: bool, gamma_beta: float) -> np.ndarray:
@@ -172,6 +180,11 @@ class SSOCAgent:
     def __init__(self, observation_space: gym.Space, action_space: gym.Space, cfg: RunConfig) -> None:
         if cfg.max_options < 1:
             raise ValueError("max_options must be >= 1")
+        if cfg.ssoc_oracle == "select" and cfg.ssoc_selection != "bottom_up":
+            raise ValueError(
+                "ssoc_oracle='select' needs ssoc_selection='bottom_up' (the top-down rule asks the "
+                "newest level first, which an oracle query would ask again without end)"
+            )
         self.cfg = cfg
         self.observation_space, self.action_space = observation_space, action_space
         self.discrete = isinstance(action_space, gym.spaces.Discrete)
@@ -185,6 +198,9 @@ class SSOCAgent:
         self._option_elapsed = 0.0
         self.stop_reason: str | None = None
         self._rollout_env: gym.Env | None = None
+        self._bound_env: gym.Env | None = None
+        self._oracle = None
+        self.own_steps = 0  # transitions of the option in training (its replay), for the warm-up
         self.history: list[dict] = []  # stats of each finished option
         self._begin_option()
         self._reset_episode_state(training=True)
@@ -225,7 +241,7 @@ class SSOCAgent:
     def _begin_option(self) -> None:
         self.options.append(self._make_option())
         self._make_buffers()
-        self.option_steps = self.option_updates = 0
+        self.option_steps = self.option_updates = self.own_steps = 0
         self._option_elapsed = 0.0
         self.option_start_time = time.perf_counter()
         self.stop_reason = None
@@ -234,26 +250,84 @@ class SSOCAgent:
     def _obs(self, obs: Any) -> dict:
         return obs_to_tensors(obs, self.observation_space, self.device)
 
+    def bind_env(self, env: gym.Env | None) -> gym.Env | None:
+        """Set the environment whose current state the agent's next decisions are made in; returns the one bound
+        before. Only the termination oracle (``ssoc_oracle="select"``) reads it; the trainer binds its training
+        env, and :func:`ssoc.trainer.evaluate` its evaluation env for the length of an evaluation."""
+        prev, self._bound_env = self._bound_env, env
+        return prev
+
     @torch.no_grad()
-    def _terminates(self, obs_t: dict, option: Option, action_env: torch.Tensor) -> bool:
+    def _terminates(self, obs_t: dict, i: int, action_env: torch.Tensor) -> bool:
+        """beta~_{1..i+1}(s, a): the nested classifier of options 1..i+1 (0-based ``i``) at option i+1's action,
+        or, in oracle mode, the oracle's failure probability of options 1..i+1 from the bound env's state."""
+        if self.cfg.ssoc_oracle == "select":
+            return self.oracle_value(i + 1, self._to_env(action_env)) > self.cfg.beta_threshold
+        option = self.options[i]
         a = action_env if self.discrete else option.learner.to_unit_action(action_env.float())
         return bool(torch.sigmoid(option.beta(obs_t, a))[0] > self.cfg.beta_threshold)
 
+    def oracle_value(self, n: int, action: Any, env: gym.Env | None = None) -> float:
+        """Ground-truth failure value of options 1..n taking ``action`` in ``env``'s current state (the
+        bound env by default): see :class:`ssoc.oracle.TerminationOracle`."""
+        from ssoc.oracle import TerminationOracle
+
+        if getattr(self, "_oracle", None) is None:
+            self._oracle = TerminationOracle.from_config(self.cfg)
+        env = env if env is not None else getattr(self, "_bound_env", None)
+        if env is None:
+            raise RuntimeError("oracle selection needs the environment: call agent.bind_env(env) first")
+        return self._oracle.value(self, env, n, action)
+
     @torch.no_grad()
-    def execute(self, obs: Any, n: int | None = None, deterministic: bool = True) -> tuple[Any, int, bool]:
-        """Algorithm 2 over options 1..n: (action, option index, beta~_{1..n}(s, a_n) says terminate)."""
+    def execute(
+        self,
+        obs: Any,
+        n: int | None = None,
+        deterministic: bool = True,
+        *,
+        env: gym.Env | None = None,
+        need_flag: bool = True,
+    ) -> tuple[Any, int, bool]:
+        """Algorithm 2 over options 1..n: (action, 0-based acting option, none of 1..n takes the state).
+
+        ``ssoc_selection="bottom_up"`` (default): option i acts at the first i = 1..n with beta~_{1..i}(s, a_i) = 0
+        ("options 1..i go on from here"); where every nested classifier says terminate, option n acts and the
+        flag is True. By eq. (beta) option i acts only where beta~_{1..i-1} = 1, and the flag is exactly the
+        condition under which the new option n+1 acts while it trains (Algorithm 1), so execution with n options
+        selects as the training of each option did. ``"top_down"``: option n acts wherever beta~_{1..n}(s, a_n)
+        = 1, otherwise control descends while beta~_{1..i-1}(s, a_{i-1}) = 0; the flag is beta~_{1..n}(s, a_n).
+        ``env``: the state the oracle reads (oracle mode; default: the bound env). ``need_flag=False`` (bottom-up
+        only): the caller ignores the flag, so beta~_{1..n} itself is not asked (it never changes who acts)."""
         opts = self.options[: (self.k if n is None else n)]
-        obs_t = self._obs(obs)
-        i = len(opts) - 1
-        a = opts[i].learner.act_tensor(obs_t, deterministic)
-        top_terminates = self._terminates(obs_t, opts[i], a)
-        if not top_terminates:
-            while i > 0:
-                a_prev = opts[i - 1].learner.act_tensor(obs_t, deterministic)
-                if self._terminates(obs_t, opts[i - 1], a_prev):
-                    break
-                a, i = a_prev, i - 1
-        return self._to_env(a), i, top_terminates
+        if not opts:
+            raise ValueError("no options to choose from")
+        prev = getattr(self, "_bound_env", None)
+        if env is not None:
+            self._bound_env = env
+        try:
+            obs_t = self._obs(obs)
+            if self.cfg.ssoc_selection == "bottom_up":
+                for i, opt in enumerate(opts):
+                    a = opt.learner.act_tensor(obs_t, deterministic)
+                    if i == len(opts) - 1 and not need_flag:
+                        return self._to_env(a), i, False
+                    if not self._terminates(obs_t, i, a):
+                        return self._to_env(a), i, False
+                return self._to_env(a), len(opts) - 1, True
+            i = len(opts) - 1
+            a = opts[i].learner.act_tensor(obs_t, deterministic)
+            top_terminates = self._terminates(obs_t, i, a)
+            if not top_terminates:
+                while i > 0:
+                    a_prev = opts[i - 1].learner.act_tensor(obs_t, deterministic)
+                    if self._terminates(obs_t, i - 1, a_prev):
+                        break
+                    a, i = a_prev, i - 1
+            return self._to_env(a), i, top_terminates
+        finally:
+            if env is not None:
+                self._bound_env = prev
 
     def _to_env(self, a: torch.Tensor) -> Any:
         return int(a[0]) if self.discrete else a[0].cpu().numpy()
@@ -275,26 +349,34 @@ class SSOCAgent:
         """Who acts in training: Algorithm 1's choice between the frozen options and the new one."""
         cfg = self.cfg
         k = self.k
+        det = cfg.eval_deterministic  # the frozen options act by the run's one action rule
         if self._active is not None and self._run_len < cfg.t_min:
             # t_min: the acting option keeps control for at least t_min steps.
             if self._active == k - 1:
                 return Decision(self._new_option_action(obs), k - 1, True)
-            a = self.options[self._active].learner.act(obs, deterministic=False)
+            a = self.options[self._active].learner.act(obs, deterministic=det)
             return Decision(a, self._active, False)
         if k == 1:
             return Decision(self._new_option_action(obs), 0, True)
-        a, i, terminate = self.execute(obs, n=k - 1, deterministic=False)
+        a, i, terminate = self.execute(obs, n=k - 1, deterministic=det)
         if terminate:
             return Decision(self._new_option_action(obs), k - 1, True)
         return Decision(a, i, False)
 
     def _new_option_action(self, obs: Any) -> Any:
-        if self.option_steps < self.cfg.learning_starts:
+        if self._warming_up():
             sp = self.action_space
             if self.discrete:
                 return int(self.rng.integers(sp.n))
             return self.rng.uniform(sp.low, sp.high).astype(np.float32)
         return self.current.learner.act(obs, deterministic=False)
+
+    def _warming_up(self) -> bool:
+        """Uniform-random actions (and no updates) for the first ``learning_starts`` transitions of the new
+        option: its own (``ssoc_warmup="own"``: each option is a fresh SAC learner with a fresh replay), or the
+        environment steps of its training phase (``"env"``: options 2+ then act on few random steps)."""
+        done = self.own_steps if self.cfg.ssoc_warmup == "own" else self.option_steps
+        return done < self.cfg.learning_starts
 
     def act(self, obs: Any, explore: bool = True) -> Any:
         if explore:
@@ -317,7 +399,7 @@ class SSOCAgent:
         if self._active is not None and self._run_len < self.cfg.t_min:
             a = self.options[self._active].learner.act(obs, deterministic=det)
             return Decision(a, self._active, self._active == self.k - 1)
-        a, i, _ = self.execute(obs, deterministic=det)
+        a, i, _ = self.execute(obs, deterministic=det, need_flag=False)
         return Decision(a, i, i == self.k - 1)
 
     def act_info(self) -> dict[str, Any]:
@@ -343,6 +425,7 @@ class SSOCAgent:
         cfg = self.cfg
         d = self._last_decision
         self.option_steps += 1
+        self.own_steps += int(d.new_acts)  # before the decision at s_{t+1}, which reads the warm-up
         self._ep_counts[d.option] += 1
         failed = bool(terminated and not info.get("success", False))
         r_beta = 1.0 if failed else 0.0
@@ -370,10 +453,14 @@ class SSOCAgent:
             ready = len(self.buffer) >= cfg.batch_size and (
                 self.beta_buffer is None or len(self.beta_buffer) >= cfg.batch_size
             )
-            if self.option_steps >= cfg.learning_starts and ready:
+            if not self._warming_up() and ready:
                 for _ in range(cfg.gradient_steps):
                     metrics = self._update()
                 metrics["handover"] = float(handover)
+        if (terminated or truncated) and not d.new_acts:
+            # The episode ended under a frozen option: in tail mode the new option's last transitions of this
+            # episode are still staged; they are its episode tail (Sec. V, River Raid), so commit them now.
+            self.buffer.end_episode()
         if (terminated or truncated) and self._active is not None:
             self._segments.append(self._run_len)
         self._check_finished()
@@ -475,8 +562,10 @@ class SSOCAgent:
         return self._rollout_env
 
     def rollout(self, max_transitions: int) -> list[dict]:
-        """Episodes with options 1..k (Algorithm 2, sampled actions) until ``max_transitions`` are in."""
+        """Episodes with options 1..k (Algorithm 2, by the run's action rule ``eval_deterministic``, the one that
+        evaluation uses) until ``max_transitions`` are in."""
         env = self._env()
+        det = self.cfg.eval_deterministic
         episodes, total = [], 0
         while total < max_transitions:
             obs, _ = env.reset(seed=int(self.rng.integers(2**31 - 1)))
@@ -484,10 +573,10 @@ class SSOCAgent:
             done, info, terminated, active, run = False, {}, False, None, 0
             while not done:
                 if active is not None and run < self.cfg.t_min:
-                    a = self.options[active].learner.act(obs, deterministic=False)
+                    a = self.options[active].learner.act(obs, deterministic=det)
                     i = active
                 else:
-                    a, i, _ = self.execute(obs, deterministic=False)
+                    a, i, _ = self.execute(obs, deterministic=det, env=env, need_flag=False)
                 run = run + 1 if i == active else 1
                 active = i
                 obs_l.append(obs)
@@ -604,6 +693,7 @@ class SSOCAgent:
             "finished": self.finished,
             "option_steps": self.option_steps,
             "option_updates": self.option_updates,
+            "own_steps": self.own_steps,
             "option_elapsed": time.perf_counter() - self.option_start_time + self._option_elapsed,
             "stop_reason": self.stop_reason or "",
             "history": json.dumps(self.history),
@@ -627,6 +717,7 @@ class SSOCAgent:
             self.options.append(opt)
         self.finished = bool(sd["finished"])
         self.option_steps, self.option_updates = int(sd["option_steps"]), int(sd["option_updates"])
+        self.own_steps = int(sd.get("own_steps", 0))  # absent before 2026-12-16 (those runs warm up by "env")
         self._option_elapsed = float(sd["option_elapsed"])
         self.option_start_time = time.perf_counter()
         self.stop_reason = sd["stop_reason"] or None
