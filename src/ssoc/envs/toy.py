@@ -35,6 +35,14 @@ class DriftEnv(gym.Env):
         self.sign = float(self.np_random.choice([-1.0, 1.0]))
         return self._obs(), {}
 
+    def get_state(self) -> dict[str, Any]:
+        """The simulator state (for :mod:`ssoc.oracle`): ``x``, the step count and the drift direction."""
+        return {"x": self.x, "t": self.t, "sign": self.sign}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a state from :meth:`get_state`; the next :meth:`step` continues from it exactly."""
+        self.x, self.t, self.sign = float(state["x"]), int(state["t"]), float(state["sign"])
+
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         self.t += 1
         if self.t % 10 == 0:
