@@ -1,19 +1,38 @@
-"""What each SSOC option adds: evaluate a trained SSOC run with only its first j options, j = 1..k.
+"""What each SSOC option adds, and how good each nested termination function is, measured against the truth.
 
-Algorithm 2 over options 1..j: the earliest option whose nested termination functions all say "go on" acts, and
-option j acts where all say terminate; with j = 1, option 1 acts everywhere (a plain SAC policy). j = k is the
-run's own evaluation. The same fixed test episodes as every evaluation (``ssoc.trainer.evaluate``).
+For every trained SSOC run given:
 
-    .venv/bin/python benchmarks/ssoc_option_prefixes.py runs/corridor-budget/ssoc/seed0 [more run dirs or folders]
+* **option prefixes**: evaluate the run with only its first j options, j = 1..k (Algorithm 2 over 1..j; j = 1 is
+  option 1 alone, a plain SAC policy), on the trainer's fixed evaluation starts, with the policy mean and with
+  sampled actions: mean and std of the episode length, success rate, each option's share of steps;
+* **termination quality** (``--beta-states N``, environments with simulator snapshots: the corridor family,
+  Drift): roll the k options out by the run's own action rule on held-out starts until N states are collected;
+  at each state s and each level i = 1..k ask option i for its action a_i by that rule and compare
+  beta_{1..i}(s, a_i) with the termination oracle's failure value of options 1..i from (s, a_i)
+  (``ssoc.oracle``): ROC AUC, balanced accuracy and accuracy of beta~ = [beta > threshold] against
+  [oracle > threshold], and the fraction of termination states.
+
+``--selection`` evaluates under another selection rule than the run's: ``bottom_up`` (the default since
+2026-12-16), ``top_down`` (the rule before), or ``oracle`` (the oracle in place of every beta~).
+
+    .venv/bin/python benchmarks/ssoc_option_prefixes.py runs/rays/ssoc/seed0 [more runs or folders of seed<N>]
+        [--episodes 20] [--beta-states 2000] [--selection config|bottom_up|top_down|oracle] [--json out.json]
 """
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
+import json
 from pathlib import Path
+from typing import Any
 
-# the sibling script (benchmarks/ is on sys.path)
-from corridor_sweep_table import length_cell, option_share, success_cell
+import numpy as np
+
+from ssoc.oracle import TerminationOracle, roc_auc, snapshot
 from ssoc.trainer import evaluate, load_agent
+
+HELDOUT_SEED = 3_000_017  # held-out rollouts for the beta measurement: not the evaluation starts
 
 
 def run_dirs(paths: list[Path]) -> list[Path]:
@@ -27,30 +46,162 @@ def run_dirs(paths: list[Path]) -> list[Path]:
     return out
 
 
-def main(paths: list[Path]) -> None:
-    print("| run | options used | eval length (distinct lengths) | eval success | eval steps per option |")
-    print("|---|---:|---|---:|---|")
-    for run in run_dirs(paths):
+def _set_rule(agent: Any, cfg: Any, deterministic: bool, selection: str) -> Any:
+    """A copy of ``cfg`` with the action rule and the selection rule, installed in the agent."""
+    over: dict[str, Any] = {"eval_deterministic": deterministic}
+    if selection == "oracle":
+        over.update(ssoc_oracle="select", ssoc_selection="bottom_up")
+    elif selection != "config":
+        over.update(ssoc_selection=selection, ssoc_oracle="off")
+    new = dataclasses.replace(cfg, **over)
+    agent.cfg = new
+    agent._oracle = None  # rebuilt for the new action rule when asked
+    return new
+
+
+def prefix_rows(agent: Any, cfg: Any, episodes: int, selection: str) -> list[dict[str, Any]]:
+    options = list(agent.options)
+    rows = []
+    try:
+        for deterministic in (True, False):
+            c = _set_rule(agent, cfg, deterministic, selection)
+            for j in range(1, len(options) + 1):
+                agent.options = options[:j]
+                res = evaluate(agent, c, episodes)
+                lens = [r["length"] for r in res["per_episode"]]
+                counts = np.zeros(len(options))
+                for r in res["per_episode"]:
+                    f = r.get("option_fraction", [])
+                    counts[: len(f)] += f
+                row = {
+                    "actions": "mean" if deterministic else "sampled",
+                    "options": j,
+                    "length_mean": float(np.mean(lens)),
+                    "length_std": float(np.std(lens)),
+                    "success_rate": res.get("success_rate"),
+                    "option_share": (counts / max(counts.sum(), 1)).round(3).tolist(),
+                }
+                rows.append(row)
+    finally:
+        agent.options = options
+        agent.cfg = cfg
+    return rows
+
+
+def beta_quality(agent: Any, cfg: Any, n_states: int, selection: str) -> list[dict[str, Any]]:
+    """beta_{1..i}(s, a_i) against the oracle on ``n_states`` held-out states of the k options' rollouts."""
+    import torch
+
+    from ssoc.envs.factory import make_env
+
+    c = _set_rule(agent, cfg, cfg.eval_deterministic, selection)
+    det = c.eval_deterministic
+    oracle = TerminationOracle.from_config(c)
+    env = make_env(c.env, c.frame_stack, c.env_kwargs)
+    k = agent.k
+    probs: list[list[float]] = [[] for _ in range(k)]
+    truth: list[list[float]] = [[] for _ in range(k)]
+    ep = 0
+    try:
+        snapshot(env)  # fails early with a clear message for envs without snapshots
+        agent.bind_env(env)
+        while len(truth[0]) < n_states:
+            obs, _ = env.reset(seed=HELDOUT_SEED + ep)
+            ep += 1
+            agent.begin_episode(training=False)
+            done = False
+            while not done and len(truth[0]) < n_states:
+                obs_t = agent._obs(obs)
+                for i in range(k):
+                    opt = agent.options[i]
+                    with torch.no_grad():
+                        a_t = opt.learner.act_tensor(obs_t, det)
+                        a_unit = a_t if agent.discrete else opt.learner.to_unit_action(a_t.float())
+                        p = float(torch.sigmoid(opt.beta(obs_t, a_unit))[0])
+                    probs[i].append(p)
+                    truth[i].append(oracle.value(agent, env, i + 1, agent._to_env(a_t)))
+                action = agent.act(obs, explore=False)
+                obs, _, terminated, truncated, _ = env.step(action)
+                done = terminated or truncated
+    finally:
+        agent.bind_env(None)
+        agent.cfg = cfg
+        agent._oracle = None
+        env.close()
+        oracle.close()
+    thr = cfg.beta_threshold
+    rows = []
+    for i in range(k):
+        p, y = np.array(probs[i]), np.array(truth[i]) > thr
+        pred = p > thr
+        per_class = [float((pred[y == v] == v).mean()) for v in (True, False) if (y == v).any()]
+        rows.append(
+            {
+                "beta": f"1..{i + 1}",
+                "states": int(len(y)),
+                "episodes": ep,
+                "termination_fraction": float(y.mean()),
+                "auc": roc_auc(p, y),
+                "balanced_accuracy": float(np.mean(per_class)),
+                "accuracy": float((pred == y).mean()),
+                "predicted_termination_fraction": float(pred.mean()),
+            }
+        )
+    return rows
+
+
+def _fmt(v: Any) -> str:
+    if v is None or (isinstance(v, float) and np.isnan(v)):
+        return "-"
+    return f"{v:.3f}" if isinstance(v, float) else str(v)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("paths", nargs="+", type=Path, help="SSOC run directories, or folders holding seed<N> runs")
+    ap.add_argument("--episodes", type=int, default=0, help="evaluation episodes per prefix (0: the run's own)")
+    ap.add_argument("--beta-states", type=int, default=0, help="held-out states for the oracle comparison (0: skip)")
+    ap.add_argument("--selection", choices=["config", "bottom_up", "top_down", "oracle"], default="config")
+    ap.add_argument("--json", type=Path, help="also write every number to this JSON file")
+    args = ap.parse_args()
+    out = []
+    for run in run_dirs(args.paths):
         cfg, agent, env = load_agent(run)
         env.close()
         if cfg.algo != "ssoc":
             raise SystemExit(f"{run} is not an SSOC run ({cfg.algo})")
-        options = list(agent.options)
-        for j in range(1, len(options) + 1):
-            agent.options = options[:j]
-            res = evaluate(agent, cfg, max(cfg.eval_episodes, 1))
+        episodes = args.episodes or max(cfg.eval_episodes, 1)
+        sel = args.selection
+        if sel == "config":
+            sel = f"config ({cfg.ssoc_selection}, oracle {cfg.ssoc_oracle})"
+        entry: dict[str, Any] = {"run": str(run), "selection": sel, "episodes": episodes}
+        entry["prefixes"] = prefix_rows(agent, cfg, episodes, args.selection)
+        print(f"\n{run}  selection: {sel}  ({episodes} evaluation episodes)")
+        print("| actions | options | eval length | success | share of steps per option |")
+        print("|---|---:|---|---:|---|")
+        for r in entry["prefixes"]:
             print(
-                f"| {run} | {j} of {len(options)} | {length_cell(res)} | "
-                f"{success_cell(res)} | {option_share(res['per_episode'])} |",
+                f"| {r['actions']} | 1..{r['options']} | {r['length_mean']:.1f} +- {r['length_std']:.1f} | "
+                f"{_fmt(r['success_rate'])} | {' / '.join(f'{s:.2f}' for s in r['option_share'])} |",
                 flush=True,
             )
-        agent.options = options
+        if args.beta_states:
+            entry["beta"] = beta_quality(agent, cfg, args.beta_states, args.selection)
+            print("| nested beta | states | termination fraction (oracle) | predicted | AUC | balanced acc. | acc. |")
+            print("|---|---:|---:|---:|---:|---:|---:|")
+            for r in entry["beta"]:
+                print(
+                    f"| {r['beta']} | {r['states']} | {r['termination_fraction']:.3f} | "
+                    f"{r['predicted_termination_fraction']:.3f} | {_fmt(r['auc'])} | "
+                    f"{r['balanced_accuracy']:.3f} | {r['accuracy']:.3f} |",
+                    flush=True,
+                )
+        out.append(entry)
         agent.close()
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(out, indent=1))
 
 
 if __name__ == "__main__":
-    import argparse
-
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("paths", nargs="+", type=Path, help="SSOC run directories, or folders holding seed<N> runs")
-    main(ap.parse_args().paths)
+    main()
