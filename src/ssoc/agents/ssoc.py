@@ -5,15 +5,18 @@ An option k is a SAC policy pi_k (its own critics and temperature, alpha startin
 *nested* termination function beta_{1..k}(s, a): the probability that options 1..k together fail from
 (s, a). Options are trained one after the other; options 1..k-1 are frozen while option k learns.
 
-Execution (Algorithm 2, eq. (beta)): each option proposes its own action; starting from the newest option
-n, control descends to option i-1 while beta~_{1..i-1}(s, a_{i-1}) = 0 ("the earlier options handle
-this state"); the descent stops at the first option whose nested classifier says "terminate". Where even
-beta~_{1..n} says terminate, the newest option acts.
+Execution (Algorithm 2, eq. (beta)), ``ssoc_selection="bottom_up"``: each option i = 1..n proposes its own
+action a_i; the first option whose nested classifier beta~_{1..i}(s, a_i) says "go on" acts; where all say
+"terminate", the newest option acts. The same loop over the frozen options decides who acts while option n
+trains, so execution selects as training did (docs/design.md, "Selection rule"; ``"top_down"`` is the rule used
+before). Frozen options act by the run's one action rule ``eval_deterministic`` in training, rollouts and
+evaluation. ``ssoc_oracle="select"`` uses the termination oracle (``ssoc.oracle``) in place of beta~.
 
 Training option k (Algorithm 1):
 
-* the frozen options act through Algorithm 2 over 1..k-1; where beta~_{1..k-1}(s_t, a_t) = 1 the new option
-  acts instead (always for k = 1);
+* the frozen options act through Algorithm 2 over 1..k-1; where all of beta~_{1..i}(s_t, a_i), i < k, say
+  terminate, the new option acts instead (always for k = 1). Its uniform-random warm-up lasts ``learning_starts``
+  of its own transitions;
 * reward of the new option, eq. (plus_one_reward): +1 when it acted at t and the frozen options take over at
   t+1 (beta~_{1..k-1}(s_{t+1}, a_{t+1}) = 0), else the environment reward. We end the new option's return at
   such a hand-over (``handover_terminal``: its critic does not bootstrap past it), the natural reading of
@@ -33,7 +36,7 @@ Training option k (Algorithm 1):
   cross-entropy against the soft TD target (same fixed point as the squared error through the sigmoid, better
   conditioned) and use a polyak target copy, as for the critics;
 * the option is finished when alpha_k < alpha_min (or after ``option_max_steps`` steps, logged);
-* then trajectories are rolled out with options 1..k (Algorithm 2, sampled actions) into a buffer D of at
+* then trajectories are rolled out with options 1..k (Algorithm 2, the run's action rule) into a buffer D of at
   most ``bce_rollout_transitions`` transitions, each labelled y_t = gamma_beta^(T-1-t) on a trajectory that
   fails after its action at step T-1 (so the failing action has y = 1, the TD solution for a fixed policy;
   the paper writes gamma_beta^(T-t) with T the index of the last state), and 0 on trajectories that succeed
