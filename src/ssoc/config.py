@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
+import re
 import typing
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from ssoc.agents import ALGOS
 from ssoc.agents.sac import SACConfig
 from ssoc.errors import UserError
 from ssoc.nets import EncoderConfig
@@ -148,6 +152,205 @@ class RunConfig:
 
 _FIELD_TYPES = typing.get_type_hints(RunConfig)
 
+
+# ---------------------------------------------------------------------------------------------------------------
+# Allowed values, one rule per field of RunConfig (`ssoc presets --fields` prints them). apply_overrides (and so
+# from_dict, the presets and every config.json) checks them, then the rules between fields below, before any
+# environment, network or run directory exists. A field without a rule is only type-checked (tests/test_config.py
+# asks every field for one). ``algos``: the algorithms that read the field; a --set of it on another algorithm
+# is warned about by `ssoc train` (unread_fields), not refused, as presets share settings between algorithms.
+
+
+@dataclass(frozen=True)
+class Rule:
+    """The allowed values of one field: ``text`` for messages, ``ok`` the test, ``algos`` who reads it."""
+
+    text: str
+    ok: Callable[[Any], bool]
+    algos: tuple[str, ...] | None = None  # None: every algorithm
+
+
+def _number(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool, integer: bool) -> Rule:
+    if lo is not None and hi is not None:
+        text = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    elif lo is not None:
+        text = f"{'>' if lo_open else '>='} {lo:g}"
+    else:
+        text = "any finite number"
+    if integer:
+        text = f"integer {text}" if lo is not None else "integer"
+
+    def ok(v: Any) -> bool:
+        kinds = int if integer else int | float
+        if isinstance(v, bool) or not isinstance(v, kinds) or not math.isfinite(v):
+            return False
+        return not (lo is not None and (v <= lo if lo_open else v < lo)) and not (
+            hi is not None and (v >= hi if hi_open else v > hi)
+        )
+
+    return Rule(text, ok)
+
+
+def _int(lo: int | None = None) -> Rule:
+    return _number(lo, None, False, False, integer=True)
+
+
+def _float(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> Rule:
+    return _number(lo, hi, lo_open, False, integer=False)
+
+
+def _ints(lo: int) -> Rule:
+    each = _int(lo)
+    text = f"list of {each.text.replace('integer', 'integers')}"
+    return Rule(text, lambda v: isinstance(v, tuple | list) and all(map(each.ok, v)))
+
+
+def _optional(rule: Rule) -> Rule:
+    return Rule(f"none or {rule.text}", lambda v: v is None or rule.ok(v))
+
+
+def _choice(*values: str) -> Rule:
+    return Rule(" | ".join(values), lambda v: v in values)
+
+
+def _literal(name: str) -> Rule:
+    return _choice(*typing.get_args(_FIELD_TYPES[name]))
+
+
+def _only(rule: Rule, *algos: str) -> Rule:
+    return dataclasses.replace(rule, algos=algos)
+
+
+_BOOL = Rule("true | false", lambda v: isinstance(v, bool))
+_NAME = Rule("non-empty string", lambda v: isinstance(v, str) and v.strip() != "")
+_OBJECT = Rule("JSON object", lambda v: isinstance(v, dict) and all(isinstance(k, str) for k in v))
+_DEVICE = Rule("cpu | cuda | cuda:N", lambda v: isinstance(v, str) and re.fullmatch(r"cpu|cuda(:\d+)?", v) is not None)
+_PROB = _float(0, 1)
+_SSOC, _OPTIONS, _SOC, _HER = ("ssoc",), ("ssoc", "soc"), ("soc",), ("sac-her",)
+_EVERY_STEP = tuple(a for a in ALGOS if a != "ssoc")  # SSOC updates at every step of its current option
+
+FIELD_RULES: dict[str, Rule] = {
+    "env": _NAME,
+    "algo": _choice(*ALGOS),
+    "env_kwargs": _OBJECT,
+    "seed": _int(0),
+    "steps": _int(1),
+    "device": _DEVICE,
+    "threads": _int(0),  # 0: torch's default
+    "frame_stack": _int(0),
+    "gamma": _PROB,
+    "tau": _PROB,
+    "lr": _float(0, lo_open=True),
+    "batch_size": _int(1),
+    "buffer_size": _int(1),
+    "buffer_tail": _optional(_int(1)),
+    "learning_starts": _int(0),
+    "train_every": _only(_int(1), *_EVERY_STEP),
+    "gradient_steps": _int(1),
+    "init_alpha": _float(0, lo_open=True),
+    "target_entropy": _optional(_float()),
+    "target_entropy_scale": _PROB,
+    "hidden": _ints(1),
+    "action_embed": _int(1),
+    "shared_encoder": _BOOL,
+    "encoder": _choice("auto", "image", "nature", "mlp"),
+    "conv_channels": _ints(1),
+    "conv_kernels": _ints(1),
+    "conv_strides": _ints(1),
+    "frame_features": _int(1),
+    "temporal_layers": _int(0),
+    "temporal_channels": _int(1),
+    "state_dim": _int(1),
+    "mlp_hidden": _ints(1),
+    "extra_embed": _int(1),
+    "max_options": _only(_int(1), *_OPTIONS),
+    "alpha_min": _only(_number(0, 1, True, False, integer=False), *_SSOC),
+    "gamma_beta": _only(_PROB, *_SSOC),
+    "beta_threshold": _only(_PROB, *_SSOC),
+    "option_max_steps": _only(_int(1), *_SSOC),
+    "inter_option_reward": _only(_BOOL, *_SSOC),
+    "handover_terminal": _only(_BOOL, *_SSOC),
+    "beta_td_on_all_steps": _only(_BOOL, *_SSOC),
+    "beta_td_next_action": _only(_literal("beta_td_next_action"), *_SSOC),
+    "refit_first_beta": _only(_BOOL, *_SSOC),
+    "bce_rollout_transitions": _only(_int(1), *_SSOC),
+    "bce_steps": _only(_int(1), *_SSOC),
+    "bce_batch_size": _only(_int(1), *_SSOC),
+    "bce_success_label": _only(_literal("bce_success_label"), *_SSOC),
+    "t_min": _only(_int(0), *_SSOC),
+    "goal_terminations": _only(_BOOL, *_SSOC),
+    "ssoc_selection": _only(_literal("ssoc_selection"), *_SSOC),
+    "ssoc_warmup": _only(_literal("ssoc_warmup"), *_SSOC),
+    "ssoc_oracle": _only(_literal("ssoc_oracle"), *_SSOC),
+    "oracle_continuations": _only(_int(1), *_SSOC),
+    "oracle_horizon": _only(_int(0), *_SSOC),  # 0: the gamma_beta horizon
+    "soc_option_temperature": _only(_float(0, lo_open=True), *_SOC),
+    "soc_termination_margin": _only(_float(0), *_SOC),
+    "her_relabel": _only(_BOOL, *_HER),
+    "her_goal_key": _only(_NAME, *_HER),
+    "her_info_key": _only(_NAME, *_HER),
+    "her_success_reward": _only(_optional(_float()), *_HER),
+    "her_wrong_goal_reward": _only(_optional(_float()), *_HER),
+    "her_per_alpha": _only(_PROB, *_HER),
+    "her_per_beta0": _only(_PROB, *_HER),
+    "her_per_eps": _only(_float(0, lo_open=True), *_HER),
+    "eval_every": _int(0),  # 0: no periodic evaluation
+    "eval_episodes": _int(0),  # 0: no final evaluation either (needs eval_every 0)
+    "eval_deterministic": _BOOL,
+    "checkpoint_every": _int(1),  # a final checkpoint is always written
+    "log_every": _int(0),  # 0: no train/ scalars
+    "video_fps": _int(1),
+}
+
+
+def consistency_errors(c: RunConfig) -> list[str]:
+    """The rules between fields (each field already valid on its own): what is wrong, if anything."""
+    errors = []
+    if c.batch_size > c.buffer_size:
+        errors.append(f"batch_size ({c.batch_size}) is larger than buffer_size ({c.buffer_size}): no batch to draw")
+    if c.encoder in ("image", "nature") and c.frame_stack < 1:
+        errors.append(f"encoder {c.encoder!r} needs stacked frames: frame_stack >= 1 (got {c.frame_stack})")
+    lengths = (len(c.conv_channels), len(c.conv_kernels), len(c.conv_strides))
+    if c.encoder in ("auto", "image") and len(set(lengths)) > 1:
+        errors.append("conv_channels, conv_kernels and conv_strides need one length (got {}, {}, {})".format(*lengths))
+    if c.eval_every > 0 and c.eval_episodes < 1:
+        errors.append(f"eval_every {c.eval_every} needs eval_episodes >= 1 (eval_every 0: no periodic evaluation)")
+    if c.algo == "ssoc" and c.alpha_min >= c.init_alpha:
+        errors.append(
+            f"alpha_min ({c.alpha_min:g}) must be below init_alpha ({c.init_alpha:g}): every option would end at its "
+            "first update"
+        )
+    if c.algo == "ssoc" and c.ssoc_oracle != "off" and c.oracle_horizon == 0 and c.gamma_beta >= 1:
+        errors.append("ssoc_oracle needs gamma_beta < 1 (its default horizon) or oracle_horizon >= 1")
+    return errors
+
+
+def validate_config(cfg: RunConfig) -> RunConfig:
+    """Check every field against :data:`FIELD_RULES`, then :func:`consistency_errors`; raises :class:`ConfigError`
+    naming every bad value (one line). Returns ``cfg``."""
+    errors = [
+        f"bad value for {name}: {getattr(cfg, name)!r} (allowed: {rule.text})"
+        for name, rule in FIELD_RULES.items()
+        if hasattr(cfg, name) and not rule.ok(getattr(cfg, name))
+    ]
+    if not errors:  # the rules between fields assume each field is valid on its own
+        errors = consistency_errors(cfg)
+    if errors:
+        raise ConfigError("; ".join(errors))
+    return cfg
+
+
+def unread_fields(cfg: RunConfig, names: Iterable[str]) -> list[str]:
+    """The fields among ``names`` that ``cfg.algo`` does not read and that differ from their defaults."""
+    default = RunConfig()
+    out = []
+    for name in names:
+        rule = FIELD_RULES.get(name)
+        if rule and rule.algos and cfg.algo not in rule.algos and getattr(cfg, name) != getattr(default, name):
+            out.append(name)
+    return out
+
+
 # Fields added after runs existed, with the behaviour those older runs had: a config.json that lacks the field
 # resumes with this value rather than today's default (see ssoc.trainer.load_run_config). All of them concern
 # SSOC's termination learning, so other algorithms' runs are not warned about them.
@@ -230,12 +433,13 @@ def _type_name(tp: Any) -> str:
 
 
 def apply_overrides(cfg: RunConfig, overrides: dict[str, Any]) -> RunConfig:
-    """A copy of ``cfg`` with ``overrides`` applied; unknown fields raise :class:`ConfigError`."""
+    """A copy of ``cfg`` with ``overrides`` applied and validated (:func:`validate_config`); unknown fields and
+    bad values raise :class:`ConfigError`."""
     known = set(field_names())
     unknown = [k for k in overrides if k not in known]
     if unknown:
         raise ConfigError(f"unknown config field(s): {', '.join(sorted(unknown))} (see `ssoc presets --fields`)")
-    return dataclasses.replace(cfg, **{k: _coerce(k, v) for k, v in overrides.items()})
+    return validate_config(dataclasses.replace(cfg, **{k: _coerce(k, v) for k, v in overrides.items()}))
 
 
 def parse_set_args(items: list[str]) -> dict[str, str]:
