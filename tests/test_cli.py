@@ -1,4 +1,7 @@
+import csv
 import json
+import math
+import re
 import subprocess
 import sys
 
@@ -35,7 +38,7 @@ def test_unknown_env_exits_2_and_writes_nothing(tmp_path, capsys):
         (["--preset", "pendulum", "--set", "lr"], "--set expects FIELD=VALUE"),
         (["--preset", "pendulum", "--set", "bce_success_label=discounted"], "expected one of zero | drop"),
         (["--preset", "pendulum", "--algo", "sac-discrete"], "continuous actions: use --algo sac"),
-        (["--preset", "pendulum", "--algo", "dqn"], "unknown algorithm 'dqn'"),
+        (["--preset", "pendulum", "--algo", "dqn"], "bad value for algo: 'dqn' (allowed: sac | sac-discrete"),
     ],
 )
 def test_bad_input_exits_2(tmp_path, capsys, args, message):
@@ -109,3 +112,110 @@ def test_demo_again_resumes_with_its_own_config(tmp_path, capsys):
     assert main(["eval", str(out), "--episodes", "1", "--option-figures"]) == 0
     assert all((out / name).stat().st_size > 0 for name in figures)
     assert json.loads((out / "options.json").read_text())[0]["stop_reason"] in ("alpha_min", "step_budget")
+
+
+# ------------------------------------------------------------------ fail fast, never checkpoint garbage (issue 19)
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--preset", "corridor", "--steps", "-5"], "bad value for steps: -5 (allowed: integer >= 1)"),
+        (["--preset", "pendulum", "--steps", "2.5"], "--steps needs a whole number, got 2.5"),
+        (["--preset", "pendulum", "--set", "batch_size=0"], "bad value for batch_size: 0 (allowed: integer >= 1)"),
+        (["--preset", "pendulum", "--set", "buffer_size=0"], "bad value for buffer_size: 0 (allowed: integer >= 1)"),
+        (["--preset", "pendulum", "--set", "lr=-1"], "bad value for lr: -1.0 (allowed: > 0)"),
+        (["--preset", "pendulum", "--set", "gamma=1.5"], "bad value for gamma: 1.5 (allowed: [0, 1])"),
+        (["--preset", "pendulum", "--set", "tau=2"], "bad value for tau: 2.0 (allowed: [0, 1])"),
+        (["--preset", "pendulum", "--set", "batch_size=512", "--set", "buffer_size=100"], "larger than buffer_size"),
+        (["--preset", "pendulum", "--seed", "-1"], "bad value for seed: -1"),
+        (["--preset", "pendulum", "--device", "gpu"], "bad value for device: 'gpu' (allowed: cpu | cuda | cuda:N)"),
+    ],
+)
+def test_bad_settings_exit_2_with_one_line_before_anything_is_written(tmp_path, capsys, args, message):
+    out = tmp_path / "run"
+    assert main(["train", *args, "--out", str(out), "--no-progress"]) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("ssoc train: error: ") and message in err[0], err
+    assert captured.out == "" and not out.exists()
+
+
+def test_resume_refuses_bad_steps_and_leaves_the_run_alone(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--preset", "pendulum", "--steps", "30", "--out", str(out), *TINY]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    capsys.readouterr()
+    assert main(["train", "--resume", str(out), "--steps", "-5", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "bad value for steps: -5" in err[0]
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before
+    (out / "config.json").write_text((out / "config.json").read_text().replace('"tau": 0.005', '"tau": 2'))
+    assert main(["train", "--resume", str(out), "--no-progress"]) == 2  # a broken config.json: one line too
+    assert "config.json: bad value for tau: 2" in capsys.readouterr().err
+
+
+def test_presets_fields_lists_the_allowed_values(capsys):
+    assert main(["presets", "--fields"]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    assert "[0, 1]" in lines["gamma"] and "integer >= 1" in lines["batch_size"] and "> 0" in lines["lr"]
+    assert "(0, 1]" in lines["alpha_min"] and "(ssoc only)" in lines["alpha_min"]
+    assert "none or integer >= 1" in lines["buffer_tail"] and "off | select" in lines["ssoc_oracle"]
+
+
+def test_setting_another_algorithms_field_warns(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["train", "--preset", "pendulum", "--steps", "20", "--set", "alpha_min=0.5", "--out", str(out), *TINY]
+    assert main(args) == 0
+    assert "warning: algo sac does not read alpha_min: no effect" in capsys.readouterr().err
+
+
+def _checkpoint_step(run_dir):
+    from ssoc.checkpoint import load_checkpoint
+
+    return load_checkpoint(run_dir / "checkpoint.pt")["step"]
+
+
+def test_diverging_run_stops_with_exit_3_and_writes_no_checkpoint(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["train", "--preset", "pendulum", "--set", "lr=1000", "--set", "log_every=5", "--steps", "400"]
+    assert main([*args, "--out", str(out), *TINY]) == 3
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and captured.out == "", err
+    m = re.fullmatch(
+        r"ssoc train: error: non-finite (\S+) \((nan|-?inf)\) at step (\d+) \(last good checkpoint: none\)", err[0]
+    )
+    assert m, err[0]
+    step = int(m.group(3))
+    assert 20 < step < 400
+    assert not (out / "checkpoint.pt").exists() and not (out / "summary.json").exists()
+    rows = list(csv.DictReader((out / "scalars.csv").open()))
+    assert rows and all(int(r["step"]) < step for r in rows)  # what was logged before the failure stays
+    assert all(math.isfinite(float(r["value"])) for r in rows)
+    assert any((out / "tb").iterdir())
+
+
+def test_divergence_on_resume_keeps_the_last_good_checkpoint(tmp_path, capsys, monkeypatch):
+    from ssoc.agents.sac import SACLearner
+
+    out = tmp_path / "run"
+    assert main(["train", "--preset", "pendulum", "--steps", "60", "--out", str(out), *TINY]) == 0
+    good = (out / "checkpoint.pt").read_bytes()
+    load = SACLearner.load_optim_state_dict
+
+    def with_huge_lr(self, sd):  # the resumed run continues with lr 1e6 (the checkpoint holds the lr)
+        load(self, sd)
+        for opt in self.optimizers().values():
+            for group in opt.param_groups:
+                group["lr"] = 1e6
+
+    monkeypatch.setattr(SACLearner, "load_optim_state_dict", with_huge_lr)
+    capsys.readouterr()
+    assert main(["train", "--resume", str(out), "--steps", "200", "--no-progress"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.fullmatch(
+        r"ssoc train: error: non-finite .* at step 6\d \(last good checkpoint: step 60\)", err[0]
+    ), err
+    assert (out / "checkpoint.pt").read_bytes() == good
+    monkeypatch.undo()  # the setting fixed: --resume continues from the good checkpoint
+    assert main(["train", "--resume", str(out), "--steps", "100", "--no-progress"]) == 0
+    assert json.loads((out / "summary.json").read_text())["steps"] == 100 and _checkpoint_step(out) == 100

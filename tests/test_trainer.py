@@ -9,7 +9,8 @@ from conftest import tiny_config
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic
 from ssoc.config import RunConfig
 from ssoc.envs.factory import make_env
-from ssoc.trainer import Trainer, evaluate, load_agent
+from ssoc.errors import NonFiniteError
+from ssoc.trainer import Trainer, evaluate, finite_action, first_nonfinite_tensor, guarded_metric, load_agent
 
 
 def params(trainer: Trainer) -> list[torch.Tensor]:
@@ -180,3 +181,88 @@ def test_goal_tasks_are_evaluated_on_every_goal_in_turn():
     res = evaluate(_Straight(), cfg, 7, env=env)
     env.close()
     assert [r["goal"] for r in res["per_episode"]] == [0, 1, 2, 0, 1, 2, 0] == seen
+
+
+# ------------------------------------------------------------------ non-finite guard (issue 19)
+def _optimizers(obj, depth: int = 4) -> list[torch.optim.Optimizer]:  # noqa: ANN001
+    """Every optimizer reachable from an agent through attributes and lists (SSOC keeps them per option)."""
+    if isinstance(obj, torch.optim.Optimizer):
+        return [obj]
+    if depth == 0 or isinstance(obj, torch.Tensor | np.ndarray | str | int | float):
+        return []
+    children = obj if isinstance(obj, list | tuple) else list(getattr(obj, "__dict__", {}).values())
+    found = []
+    for child in children:
+        found += [o for o in _optimizers(child, depth - 1) if all(o is not f for f in found)]
+    return found
+
+
+@pytest.mark.parametrize("algo", ["sac", "soc", "ssoc", "sac-her"])
+def test_every_agent_stops_at_its_first_non_finite_loss_and_keeps_the_last_checkpoint(tmp_path, algo):
+    import test_her  # noqa: F401 - registers ssoc-test/GoalLine-v0
+
+    kw = {"env": "ssoc-test/GoalLine-v0"} if algo == "sac-her" else {"max_options": 2} if algo != "sac" else {}
+    cfg = tiny_config(algo=algo, steps=100, **kw)
+    t = Trainer(cfg, tmp_path / "run", progress=False)
+    t.train()
+    t.close()
+    ckpt = tmp_path / "run" / "checkpoint.pt"
+    good = ckpt.read_bytes()
+    resumed = Trainer(tiny_config(algo=algo, steps=300, **kw), tmp_path / "run", resume=True, progress=False)
+    opts = _optimizers(resumed.agent)
+    assert opts
+    for opt in opts:  # continue with lr 1e6: the critic loss overflows at the first update
+        for group in opt.param_groups:
+            group["lr"] = 1e6
+    with pytest.raises(
+        NonFiniteError, match=r"non-finite \S+ \((nan|-?inf)\) at step 1\d\d \(last good checkpoint: step 100\)"
+    ):
+        resumed.train()
+    resumed.close()
+    assert ckpt.read_bytes() == good
+    assert resumed.logger._sc_file.closed  # scalars.csv and TensorBoard flushed and closed
+
+
+def test_no_checkpoint_from_non_finite_parameters(tmp_path):
+    t, _ = run(tmp_path, "run", steps=100)
+    good = t.ckpt_path.read_bytes()
+    with torch.no_grad():
+        t.agent.learner.critic.q2.net[0].weight[0, 0] = float("nan")
+    with pytest.raises(NonFiniteError, match=r"parameter learner\.critic\.q2\.net\.0\.weight at step 100"):
+        t.save()
+    assert t.ckpt_path.read_bytes() == good
+
+
+def test_non_finite_actions_and_rewards_stop_the_run(tmp_path):
+    t = Trainer(tiny_config(), tmp_path / "a", progress=False)
+    act = t.agent.act
+    t.agent.act = lambda obs, explore=True: act(obs, explore) * (np.nan if t.step >= 30 else 1.0)
+    with pytest.raises(NonFiniteError, match=r"non-finite action at step 31 \(last good checkpoint: none\)"):
+        t.train()
+    t.close()
+    assert not t.ckpt_path.exists()
+    t = Trainer(tiny_config(), tmp_path / "b", progress=False)
+    step = t.env.step
+    t.env.step = lambda a: (lambda o, r, te, tr, i: (o, np.inf, te, tr, i))(*step(a))
+    with pytest.raises(NonFiniteError, match=r"non-finite reward \(inf\) at step 1 "):
+        t.train()
+    t.close()
+
+
+def test_evaluation_refuses_non_finite_actions():
+    class NaNAgent(_Straight):
+        def act(self, obs, explore: bool = True):  # noqa: ANN001
+            return np.full(1, np.nan, np.float32)
+
+    cfg = tiny_config()
+    with pytest.raises(NonFiniteError, match="non-finite action in evaluation episode 0"):
+        evaluate(NaNAgent(), cfg, 1)
+
+
+def test_guard_helpers():
+    assert finite_action(3) and finite_action(np.int64(2)) and finite_action(np.zeros(2, np.float32))
+    assert not finite_action(np.array([0.0, np.inf])) and not finite_action(float("nan"))
+    assert guarded_metric("critic_loss") and guarded_metric("alpha") and not guarded_metric("heldout_beta_accuracy")
+    tree = {"a": torch.ones(2), "b": [torch.zeros(1, dtype=torch.long), {"c": torch.tensor([1.0, float("-inf")])}]}
+    assert first_nonfinite_tensor(tree) == "b.1.c"
+    assert first_nonfinite_tensor({"a": torch.ones(2), "s": "text", "n": 3}) is None

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
-from ssoc.errors import UserError
+from ssoc.errors import NonFiniteError, UserError
 
 
 def _add_train(sub: argparse._SubParsersAction) -> None:
@@ -67,7 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true")
     p = sub.add_parser("presets", help="list presets and their values", description="List the presets.")
     p.add_argument("name", nargs="?", help="show one preset in full (all fields)")
-    p.add_argument("--fields", action="store_true", help="list every config field and its default")
+    p.add_argument("--fields", action="store_true", help="list every config field, its default and allowed values")
     sub.add_parser("envs", help="list the registered ssoc environment ids", description="List environment ids.")
     _add_experiment_commands(sub)
     return parser
@@ -118,12 +119,19 @@ def _add_experiment_commands(sub: argparse._SubParsersAction) -> None:
     _add_backend_args(p)
 
 
+def _steps(value: float) -> int:
+    """``--steps`` (parsed as a float, for ``2e4``) as an integer; its range is the config's rule."""
+    if not (math.isfinite(value) and value.is_integer()):
+        raise UserError(f"--steps needs a whole number, got {value:g}")
+    return int(value)
+
+
 def _backend_overrides(args: argparse.Namespace) -> dict:
     from ssoc.config import parse_set_args
 
     ov: dict = parse_set_args(args.set)
     if args.steps is not None:
-        ov["steps"] = int(args.steps)
+        ov["steps"] = _steps(args.steps)
     return ov
 
 
@@ -196,18 +204,19 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from ssoc.config import parse_set_args
+    from ssoc.config import apply_overrides, parse_set_args, unread_fields
     from ssoc.presets import DEFAULT_PRESET_FOR_ENV, build_config
     from ssoc.trainer import Trainer, load_run_config
 
+    # The config is built and validated (ssoc.config.FIELD_RULES) before the Trainer makes an env or a run dir.
     if args.resume is not None:
         if args.env or args.algo or args.preset or args.set or args.seed is not None:
             raise UserError("--resume takes the run's own config.json; only --steps and --device may change")
         cfg = load_run_config(args.resume)
-        if args.steps is not None:
-            cfg.steps = int(args.steps)
+        changes: dict = {} if args.steps is None else {"steps": _steps(args.steps)}
         if args.device:
-            cfg.device = args.device
+            changes["device"] = args.device
+        cfg = apply_overrides(cfg, changes)
         trainer = Trainer(cfg, args.resume, resume=True, progress=not args.no_progress)
         out = args.resume
     else:
@@ -217,9 +226,12 @@ def cmd_train(args: argparse.Namespace) -> int:
             if getattr(args, key) is not None:
                 overrides[key] = getattr(args, key)
         if args.steps is not None:
-            overrides["steps"] = int(args.steps)
+            overrides["steps"] = _steps(args.steps)
         overrides.update(parse_set_args(args.set))
         cfg = build_config(preset, overrides)
+        unread = unread_fields(cfg, overrides)
+        if unread:
+            print(f"warning: algo {cfg.algo} does not read {', '.join(unread)}: no effect", file=sys.stderr)
         out = args.out or Path("runs") / f"{preset or 'custom'}-{cfg.algo}-s{cfg.seed}"
         trainer = Trainer(cfg, out, progress=not args.no_progress)
     try:
@@ -297,13 +309,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_presets(args: argparse.Namespace) -> int:
-    from ssoc.config import RunConfig, field_names
+    from ssoc.config import FIELD_RULES, RunConfig, field_names
     from ssoc.presets import PRESETS, build_config
 
     if args.fields:
         d = RunConfig().to_dict()
+        print(f"{'field':28s} {'default':18s} allowed")
         for k in field_names():
-            print(f"{k:28s} {d[k]!r}")
+            rule = FIELD_RULES.get(k)
+            allowed = "" if rule is None else rule.text + (f"  ({', '.join(rule.algos)} only)" if rule.algos else "")
+            print(f"{k:28s} {d[k]!r:18s} {allowed}".rstrip())
         return 0
     if args.name:
         for k, v in build_config(args.name).to_dict().items():
@@ -344,6 +359,9 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as e:
         print(f"ssoc {args.command}: error: {e}", file=sys.stderr)
         return 2
+    except NonFiniteError as e:  # the run's last checkpoint is the last good state
+        print(f"ssoc {args.command}: error: {e}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         print(
             "interrupted: the last checkpoint stands; continue with `ssoc train --resume RUN_DIR`",

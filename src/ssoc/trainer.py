@@ -10,6 +10,11 @@ Run directory::
     checkpoint.pt    agent + replay + RNG states + counters, replaced atomically
     eval.json        written by ``ssoc eval``
 
+Non-finite guard: the loop stops with :class:`ssoc.errors.NonFiniteError` (CLI exit code 3) at the first NaN or
+inf action, reward or loss (the metrics agents return are host floats, so this adds no device sync), and a
+checkpoint is written only from finite parameters (checked once per checkpoint): the last checkpoint stays the
+last good state, and the logs keep everything logged before the failure.
+
 Exact resume: checkpoints are taken only at episode boundaries, and every training episode is reset with a
 seed drawn from the trainer's own generator, so a run resumed from its last checkpoint replays the same
 episodes and reaches bit-identical parameters (on the same device) as one that was never interrupted.
@@ -23,6 +28,7 @@ import math
 import random
 import sys
 import time
+import typing
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -34,9 +40,9 @@ import torch
 from ssoc.agents import make_agent
 from ssoc.agents.base import Agent
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic, write_json_atomic
-from ssoc.config import LEGACY_VALUES, RunConfig, field_names
+from ssoc.config import LEGACY_VALUES, ConfigError, RunConfig, field_names, validate_config
 from ssoc.envs.factory import make_env
-from ssoc.errors import UserError
+from ssoc.errors import NonFiniteError, UserError
 from ssoc.runinfo import run_info
 
 CHECKPOINT_FORMAT = 1
@@ -103,6 +109,8 @@ class RunLogger:
         self.tb.flush()
 
     def close(self) -> None:
+        if self._ep_file.closed:
+            return
         self.flush()
         self._ep_file.close()
         self._sc_file.close()
@@ -135,12 +143,53 @@ def load_run_config(run_dir: Path) -> RunConfig:
         cfg = RunConfig.from_dict({**stored, **legacy})
     except (json.JSONDecodeError, KeyError, TypeError) as e:
         raise UserError(f"unreadable {path}: {e}") from e
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from e
     if stored.get("algo") != "ssoc":  # the legacy fields all concern SSOC's termination learning
         missing = [k for k in missing if k not in LEGACY_VALUES]
     if missing:
         told = ", ".join(f"{k}={legacy[k]!r} (as when the run was made)" if k in legacy else k for k in missing)
         print(f"warning: {path} predates config field(s) {told}; the others take today's defaults", file=sys.stderr)
     return cfg
+
+
+def finite_action(action: Any) -> bool:
+    """False for an action holding a NaN or inf (an int, a float or an array)."""
+    if isinstance(action, int | np.integer):
+        return True
+    a = np.asarray(action)
+    return not np.issubdtype(a.dtype, np.inexact) or bool(np.isfinite(a).all())
+
+
+def guarded_metric(name: str) -> bool:
+    """Metrics the non-finite guard checks: every loss, and the temperature, entropy and Q estimate. Others may be
+    NaN by design (an accuracy on an empty held-out set) and are only left out of the logs."""
+    return name.endswith("loss") or name in ("alpha", "entropy", "q")
+
+
+def first_nonfinite_tensor(tree: Any, prefix: str = "") -> str | None:
+    """Dotted name of the first floating-point tensor in ``tree`` (nested dicts and lists, e.g. a state dict)
+    that holds a NaN or inf, or None: one host-device sync per device, not one per tensor."""
+    named: list[tuple[str, torch.Tensor]] = []
+
+    def walk(x: Any, name: str) -> None:
+        if isinstance(x, torch.Tensor):
+            if x.is_floating_point() or x.is_complex():
+                named.append((name, x))
+        elif isinstance(x, dict):
+            for k, v in x.items():
+                walk(v, f"{name}.{k}" if name else str(k))
+        elif isinstance(x, list | tuple):
+            for i, v in enumerate(x):
+                walk(v, f"{name}.{i}" if name else str(i))
+
+    walk(tree, prefix)
+    by_device: dict[torch.device, list[torch.Tensor]] = defaultdict(list)
+    for _, t in named:
+        by_device[t.device].append(torch.isfinite(t).all())
+    if all(bool(torch.stack(flags).all()) for flags in by_device.values()):
+        return None
+    return next(name for name, t in named if not bool(torch.isfinite(t).all()))
 
 
 EVAL_SEED_OFFSET = 1_000_003  # evaluation episode ep is reset with seed EVAL_SEED_OFFSET + ep
@@ -182,6 +231,8 @@ def evaluate(
             options: list[int] = []
             while not done:
                 action = agent.act(obs, explore=False)
+                if not finite_action(action):
+                    raise NonFiniteError(f"non-finite action in evaluation episode {ep}")
                 act_info = agent.act_info()
                 if "option" in act_info:
                     options.append(int(act_info["option"]))
@@ -231,7 +282,7 @@ class Trainer:
     """Trains ``cfg.algo`` on ``cfg.env`` into ``run_dir`` (or resumes the run found there)."""
 
     def __init__(self, cfg: RunConfig, run_dir: str | Path, *, resume: bool = False, progress: bool = True) -> None:
-        self.cfg, self.run_dir, self.progress = cfg, Path(run_dir), progress
+        self.cfg, self.run_dir, self.progress = validate_config(cfg), Path(run_dir), progress
         setup_torch(cfg)
         seed_everything(cfg.seed)
         self.env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
@@ -289,7 +340,13 @@ class Trainer:
         }
 
     def save(self) -> None:
-        save_atomic(self._state(), self.ckpt_path)
+        """Checkpoint the run, unless a parameter (or optimizer state) is non-finite: then NonFiniteError, and the
+        last checkpoint stays as it was."""
+        state = self._state()
+        bad = first_nonfinite_tensor(state["agent"])
+        if bad is not None:
+            self._diverged(f"parameter {bad}", self.step)
+        save_atomic(state, self.ckpt_path)
         history = getattr(self.agent, "history", None)  # SSOC: why and when each option finished
         if history:
             write_json_atomic(self.run_dir / "options.json", history)
@@ -310,12 +367,24 @@ class Trainer:
         self.last_eval, self.wall_time = int(ck["last_eval"]), float(ck["wall_time"])
         self.last_checkpoint = self.step
 
+    def _diverged(self, what: str, step: int) -> typing.NoReturn:
+        last = f"step {self.last_checkpoint}" if self.ckpt_path.is_file() else "none"
+        raise NonFiniteError(f"non-finite {what} at step {step} (last good checkpoint: {last})")
+
     # ------------------------------------------------------------------ loop
     def train(self, stop_after: int | None = None) -> dict[str, Any]:
         """Train until ``cfg.steps`` environment steps (or the agent reports ``finished``).
 
         ``stop_after`` ends the loop after that many steps of this call without a final checkpoint, as an
-        interruption would (used by the resume tests)."""
+        interruption would (used by the resume tests). A non-finite action, reward or loss raises
+        :class:`NonFiniteError` with no checkpoint written after it; the logs are flushed and closed."""
+        try:
+            return self._train(stop_after)
+        except NonFiniteError:
+            self.logger.close()  # scalars.csv and TensorBoard keep what was logged up to the failure
+            raise
+
+    def _train(self, stop_after: int | None) -> dict[str, Any]:
         cfg = self.cfg
         bar = None
         if self.progress:
@@ -333,12 +402,19 @@ class Trainer:
                 ep_ret, ep_len, done, info = 0.0, 0, False, {}
                 while not done:
                     action = self.agent.act(obs, explore=True)
+                    if not finite_action(action):
+                        self._diverged("action", self.step + 1)
                     next_obs, r, terminated, truncated, info = self.env.step(action)
-                    metrics = self.agent.observe(obs, action, float(r), next_obs, terminated, truncated, info)
+                    r = float(r)
+                    if not math.isfinite(r):
+                        self._diverged(f"reward ({r})", self.step + 1)
+                    metrics = self.agent.observe(obs, action, r, next_obs, terminated, truncated, info)
                     for k, v in metrics.items():
+                        if not math.isfinite(v) and guarded_metric(k):  # host floats: no device sync
+                            self._diverged(f"{k} ({v})", self.step + 1)
                         window[k].append(v)
                     obs = next_obs
-                    ep_ret += float(r)
+                    ep_ret += r
                     ep_len += 1
                     done = terminated or truncated
                     self.step += 1
@@ -399,7 +475,10 @@ class Trainer:
     def run_eval(self) -> dict[str, Any]:
         if self._eval_env is None:
             self._eval_env = make_env(self.cfg.env, self.cfg.frame_stack, self.cfg.env_kwargs)
-        res = evaluate(self.agent, self.cfg, self.cfg.eval_episodes, env=self._eval_env)
+        try:
+            res = evaluate(self.agent, self.cfg, self.cfg.eval_episodes, env=self._eval_env)
+        except NonFiniteError as e:
+            self._diverged(str(e).removeprefix("non-finite "), self.step)
         self.last_eval = self.step
         scal = {"return": res["return_mean"], "length": res["length_mean"]}
         if "success_rate" in res:
@@ -408,6 +487,7 @@ class Trainer:
         return res
 
     def close(self) -> None:
+        self.logger.close()  # already closed after a finished or diverged run; not after an interruption
         self.env.close()
         if self._eval_env is not None:
             self._eval_env.close()
