@@ -277,3 +277,34 @@ def test_arrows_routes_reach_their_goals(arrows_env, route, goal, record_propert
     assert info["success"] == (route == goal)
     assert rewards[-1] == (1.0 if route == goal else -0.5) and all(r == 0.0 for r in rewards[:-1])
     assert len(rewards) < 500  # ended by the goal window, not truncated by the time limit
+
+
+def test_non_finite_actions_are_refused_before_the_simulator_sees_them():
+    from ssoc.envs.duckietown import DuckietownEnv
+
+    env = DuckietownEnv.__new__(DuckietownEnv)  # no simulator: the check comes before any use of it
+    env._done = False
+    for bad in (np.array([np.nan]), np.array([np.inf], np.float32), [-np.inf], float("nan")):
+        with pytest.raises(ValueError, match="action must be finite"):
+            env.step(bad)
+    with pytest.raises(ValueError, match=r"action must be an array of shape \(1,\)"):
+        env.step([])
+
+
+@needs_sim
+def test_non_finite_action_never_reaches_the_simulator(lane_env, monkeypatch):
+    env = lane_env.unwrapped
+    sent = []
+    real_step = env.sim.step
+
+    def spy(action):
+        sent.append(np.array(action, dtype=float))
+        return real_step(action)
+
+    monkeypatch.setattr(env.sim, "step", spy)
+    lane_env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be finite"):
+        lane_env.step(np.array([np.nan], np.float32))
+    assert sent == []
+    lane_env.step(np.array([0.0], np.float32))  # the episode goes on
+    assert len(sent) == 1

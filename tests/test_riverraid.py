@@ -160,3 +160,12 @@ def test_missing_extra_message(monkeypatch):
     monkeypatch.setitem(sys.modules, "ale_py", None)
     with pytest.raises(MissingExtraError, match=r'pip install -e "\.\[atari\]"'):
         RiverRaidEnv()
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.float32(np.inf), -np.inf, 2.5, 6, -1, "x", np.array([1, 2]), None])
+def test_bad_actions_are_refused_and_the_episode_goes_on(env, bad):
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be an integer in \[0, 6\)"):
+        env.step(bad)
+    for good in (np.int64(1), np.array(2), 3.0):  # integer-valued numbers of any type are fine
+        env.step(good)

@@ -40,6 +40,7 @@ from __future__ import annotations
 import contextlib
 import io
 import logging
+import math
 import os
 from typing import Any
 
@@ -248,7 +249,13 @@ class DuckietownEnv(gym.Env):
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         if self._done:
             raise RuntimeError("Duckietown: step() after the episode ended; call reset()")
-        a = float(np.clip(np.asarray(action, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+        try:
+            a = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+        except (TypeError, ValueError, IndexError):
+            raise ValueError(f"action must be an array of shape (1,), got {action!r}") from None
+        if not math.isfinite(a):  # np.clip keeps a NaN, and the simulator would drive with it
+            raise ValueError(f"action must be finite, got {action!r}")
+        a = min(max(a, -1.0), 1.0)
         steer = self.steer_scale * a
         rgb, sim_reward, done, sim_info = self.sim.step(np.array([self.speed, steer]))
         self._rgb = rgb

@@ -34,6 +34,7 @@ What differs from ``ALE/Riverraid-v5`` (see ``docs/envs.md``):
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -67,6 +68,19 @@ def _import_cv2() -> Any:
             f"ssoc/RiverRaid-v0 needs the atari extra (opencv-python-headless): {ATARI_INSTALL}"
         ) from e
     return cv2
+
+
+def _discrete_action(action: Any, n: int) -> int:
+    """``action`` as an index into ``Discrete(n)``; ValueError for anything else (NaN, inf, 2.5, out of range),
+    where ``int()`` would fail obscurely or truncate."""
+    try:
+        v = np.asarray(action).reshape(-1)
+        a = float(v[0]) if v.size == 1 and v.dtype != object else math.nan
+    except (TypeError, ValueError):
+        a = math.nan
+    if not (math.isfinite(a) and a.is_integer() and 0 <= a < n):
+        raise ValueError(f"action must be an integer in [0, {n}) (Discrete({n})), got {action!r}")
+    return int(a)
 
 
 class RiverRaidEnv(gym.Env):
@@ -205,9 +219,7 @@ class RiverRaidEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self._done:
             raise RuntimeError("River Raid: step() after the episode ended; call reset()")
-        a = int(action)
-        if not 0 <= a < len(self._actions):
-            raise ValueError(f"action {action!r} is not in Discrete({len(self._actions)})")
+        a = _discrete_action(action, len(self._actions))
         ale_action = self._actions[a]
         game_reward = 0.0
         crashed = False
