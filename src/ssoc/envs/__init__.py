@@ -8,6 +8,11 @@ registration loads nothing heavy):
 - ``ssoc/CorridorInstruction-v0``: ``Dict(image, instruction)``; left/centre/right instruction.
 - ``ssoc/CorridorArrows-v0``: ``Dict(image, goal)``; arrows show the way to the goal.
 
+and their range-finder versions (``observation="rays"``: a float32 vector of wall distances, no
+rendering; see ``docs/corridor.md``): ``ssoc/CorridorRays-v0``, ``ssoc/CorridorColorRays-v0``,
+``ssoc/CorridorInstructionRays-v0``, ``ssoc/CorridorArrowsRays-v0``. ``env_kwargs={"observation":
+"rays"}`` on any image id gives the same env.
+
 All have a 1000-step time limit (``gymnasium.make(id, max_episode_steps=N)`` changes it).
 """
 
@@ -19,15 +24,25 @@ CORRIDOR_IDS = {
     "ssoc/CorridorInstruction-v0": "ssoc.envs.corridor.env:CorridorInstructionEnv",
     "ssoc/CorridorArrows-v0": "ssoc.envs.corridor.env:CorridorArrowsEnv",
 }
+CORRIDOR_RAYS_IDS = {
+    "ssoc/CorridorRays-v0": "ssoc.envs.corridor.env:CorridorEnv",
+    "ssoc/CorridorColorRays-v0": "ssoc.envs.corridor.env:CorridorColorEnv",
+    "ssoc/CorridorInstructionRays-v0": "ssoc.envs.corridor.env:CorridorInstructionEnv",
+    "ssoc/CorridorArrowsRays-v0": "ssoc.envs.corridor.env:CorridorArrowsEnv",
+}
+"""The corridor variants with range-finder observations (``observation="rays"``)."""
 MAX_EPISODE_STEPS = 1000
 
 for _id, _entry in CORRIDOR_IDS.items():
     if _id not in registry:
         register(id=_id, entry_point=_entry, max_episode_steps=MAX_EPISODE_STEPS)
+for _id, _entry in CORRIDOR_RAYS_IDS.items():
+    if _id not in registry:
+        register(id=_id, entry_point=_entry, max_episode_steps=MAX_EPISODE_STEPS, kwargs={"observation": "rays"})
 
 from ssoc.envs import external as external  # noqa: E402,F401  (River Raid, Duckietown: optional extras)
 
 if "ssoc/Drift-v0" not in registry:  # a tiny vector env for quick checks of option learners
     register(id="ssoc/Drift-v0", entry_point="ssoc.envs.toy:DriftEnv")
 
-__all__ = ["CORRIDOR_IDS", "MAX_EPISODE_STEPS"]
+__all__ = ["CORRIDOR_IDS", "CORRIDOR_RAYS_IDS", "MAX_EPISODE_STEPS"]

@@ -3,7 +3,8 @@
 Importing this package is cheap: Panda3D is loaded only when an environment is built. The main
 entry points are the environment classes in :mod:`ssoc.envs.corridor.env` (registered as
 ``ssoc/Corridor-v0``, ``ssoc/CorridorColor-v0``, ``ssoc/CorridorInstruction-v0`` and
-``ssoc/CorridorArrows-v0`` by ``import ssoc``), :class:`~ssoc.envs.corridor.layout.Layout`,
+``ssoc/CorridorArrows-v0`` by ``import ssoc``, and their range-finder versions ``ssoc/Corridor*Rays-v0``:
+``observation="rays"``, no rendering), :class:`~ssoc.envs.corridor.layout.Layout`,
 :func:`~ssoc.envs.corridor.layout.load_layout` and
 :func:`~ssoc.envs.corridor.generate.generate_layout`.
 """

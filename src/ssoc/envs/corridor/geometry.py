@@ -3,6 +3,11 @@
 A move is a polyline of sub-step chords; the vehicle collides on a chord if the swept circle (a
 capsule around the chord) comes closer than ``radius`` to any wall segment. The test is exact for
 the chords (no sampling), so thin walls cannot be tunnelled through at any speed.
+
+Range finders (the ``observation="rays"`` corridor envs): the exact distance along each ray of a
+fan (:class:`RayFan`) to the first segment it meets, vectorised over rays and segments
+(:class:`BoundRays`), against per-cell candidate walls (:class:`RayIndex`); :func:`cast_rays` is
+the one-off form.
 """
 
 from __future__ import annotations
@@ -15,7 +20,12 @@ import numpy as np
 from ssoc.envs.corridor.layout import Cell, Layout
 
 __all__ = [
+    "BoundRays",
+    "RayFan",
+    "RayIndex",
+    "RaySegments",
     "WallIndex",
+    "cast_rays",
     "first_collision",
     "first_collision_prepared",
     "prepare_segments",
@@ -226,3 +236,302 @@ class WallIndex:
         """Prepared segments in the 3x3 neighbourhood of ``cell`` (all of them for a cell off the floor)."""
         got = self._near.get(cell)
         return self.prepared if got is None else got
+
+
+# ---------------------------------------------------------------------------------------------- range finders
+
+
+class RaySegments:
+    """Segments ``(m, 4)`` (``x0, y0, x1, y1``, any orientation) prepared for ray casting.
+
+    Each segment is kept as its line ``n . p = c`` (``n`` the unit normal), its unit direction ``u``
+    and the interval ``|u . p - mid| <= half`` it covers along that line.
+
+    Attributes:
+        segments: the ``(m, 4)`` float64 array.
+        horizontal: ``(m,)`` bool, True where the segment is parallel to the x axis (``y0 == y1``).
+    """
+
+    __slots__ = ("c", "half", "horizontal", "m", "mid", "n", "segments", "u")
+
+    def __init__(self, segments: np.ndarray) -> None:
+        seg = np.ascontiguousarray(np.asarray(segments, dtype=np.float64).reshape(-1, 4))
+        p0, p1 = seg[:, :2], seg[:, 2:]
+        length = np.hypot(p1[:, 0] - p0[:, 0], p1[:, 1] - p0[:, 1])
+        safe = np.where(length > 0, length, 1.0)
+        u = np.where((length > 0)[:, None], (p1 - p0) / safe[:, None], np.array([1.0, 0.0]))
+        self.segments = seg
+        self.m = len(seg)
+        self.horizontal = seg[:, 1] == seg[:, 3]
+        self.u = u
+        self.n = np.stack([-u[:, 1], u[:, 0]], axis=1)
+        self.c = (self.n * p0).sum(axis=1)
+        self.mid = (u * (p0 + p1) / 2).sum(axis=1)
+        self.half = length / 2
+
+    def __len__(self) -> int:
+        return self.m
+
+
+# Tolerance (metres) at the segment end points, so that a ray through the shared corner of two wall runs
+# cannot slip between them by rounding.
+_END_EPS = 1e-9
+
+
+class RayFan:
+    """A fixed fan of rays of length ``max_range``, as angles relative to a heading.
+
+    Args:
+        offsets: ``(n,)`` ray angles in radians relative to the heading (counter-clockwise positive).
+        max_range: the rays' length; longer distances are reported as ``max_range``.
+    """
+
+    def __init__(self, offsets: Sequence[float] | np.ndarray, max_range: float) -> None:
+        off = np.asarray(offsets, dtype=np.float64).reshape(-1)
+        if len(off) == 0:
+            raise ValueError("a ray fan needs at least one ray")
+        if not (math.isfinite(max_range) and max_range > 0):
+            raise ValueError(f"max_range must be a positive number, got {max_range!r}")
+        self.offsets = off
+        self.n = len(off)
+        self.max_range = float(max_range)
+        self._bx = np.cos(off)
+        self._by = np.sin(off)
+
+    def directions(self, heading: float) -> np.ndarray:
+        """``(n, 2)`` unit direction vectors of the rays for ``heading`` (radians)."""
+        co, si = math.cos(heading), math.sin(heading)
+        return np.stack([self._bx * co - self._by * si, self._bx * si + self._by * co], axis=1)
+
+    def bind(self, segments: RaySegments) -> BoundRays:
+        """This fan against fixed ``segments``: the precomputed form that :meth:`BoundRays.cast` uses."""
+        return BoundRays(self, segments)
+
+    def cast(self, x: float, y: float, heading: float, segments: RaySegments) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`BoundRays.cast` without keeping the precomputation (convenient, slower)."""
+        return self.bind(segments).cast(x, y, heading)
+
+
+class BoundRays:
+    """A :class:`RayFan` bound to a fixed set of segments (see :meth:`cast`).
+
+    Every quantity a cast needs (per ray and segment: the normal and the direction components of the
+    ray; per segment: the origin's signed distance to the line and its position along it) is linear
+    in ``(cos h, sin h, x, y, 1)``, so one vector-matrix product with a precomputed ``(5, 4 n m)``
+    matrix gives them all, into a buffer with fixed contiguous ``(n, m)`` views.
+    """
+
+    def __init__(self, fan: RayFan, segments: RaySegments) -> None:
+        self.fan = fan
+        self.segments = segments
+        n, m = fan.n, segments.m
+        self.n, self.m = n, m
+        bx, by = fan._bx[:, None], fan._by[:, None]
+        nx, ny = segments.n[:, 0], segments.n[:, 1]
+        ux, uy = segments.u[:, 0], segments.u[:, 1]
+        nm = n * m
+        # blocks of n * m columns (ray-major): -n . d_i, u . d_i, n . o - c, mid - u . o (the last two repeated
+        # for every ray, so that no step of the cast broadcasts)
+        pp = np.zeros((5, 4, n, m))
+        pp[0, 0] = -(nx * bx + ny * by)  # ray i's direction d_i = (bx co - by si, bx si + by co)
+        pp[1, 0] = nx * by - ny * bx
+        pp[0, 1] = ux * bx + uy * by
+        pp[1, 1] = uy * bx - ux * by
+        pp[2, 2], pp[3, 2], pp[4, 2] = nx, ny, -segments.c
+        pp[2, 3], pp[3, 3], pp[4, 3] = -ux, -uy, segments.mid
+        self._pp = pp.reshape(5, 4 * nm)
+        self._buf = np.empty(4 * nm)
+        self._den, self._ud, self._v0, self._v1 = (self._buf[k * nm : (k + 1) * nm].reshape(n, m) for k in range(4))
+        self._half = np.ascontiguousarray(np.broadcast_to(segments.half + _END_EPS, (n, m)))
+        self._rows = np.arange(n)
+        self._inf = np.full(n, fan.max_range)
+        self._none = np.full(n, -1, np.int64)
+
+    def cast(self, x: float, y: float, heading: float) -> tuple[np.ndarray, np.ndarray]:
+        """Distance from ``(x, y)`` along each ray of the fan (turned by ``heading``) to the first segment it meets.
+
+        Exact ray-segment intersection, vectorised over all ``(ray, segment)`` pairs (numpy, no Python
+        loop): ray ``o + t d`` meets a segment where ``n . (o + t d) = c`` with ``t >= 0`` and the point
+        inside the segment (end points included, to 1e-9 m); a ray parallel to a segment never meets it.
+
+        Returns:
+            ``(dist, index)``: ``(n,)`` float64 distances in ``[0, max_range]`` and ``(n,)`` int64 row
+            indices into the segments of the segment hit first, ``-1`` where none is closer than
+            ``max_range`` (those rays get ``dist == max_range``). Fresh arrays.
+        """
+        return self._cast(x, y, heading, False)  # type: ignore[return-value]
+
+    def cast_with_position(self, x: float, y: float, heading: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`cast` plus, per ray, where the hit lies on its segment: the distance from the segment's
+        first end point ``(x0, y0)`` (0 for rays that hit nothing)."""
+        return self._cast(x, y, heading, True)  # type: ignore[return-value]
+
+    def _cast(self, x: float, y: float, heading: float, position: bool) -> tuple[np.ndarray, ...]:
+        n = self.n
+        if self.m == 0:
+            out = (self._inf.copy(), self._none.copy())
+            return (*out, np.zeros(n)) if position else out
+        np.dot(np.array((math.cos(heading), math.sin(heading), x, y, 1.0)), self._pp, out=self._buf)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = self._v0 / self._den  # (n . o - c) / (-n . d) = (c - n . o) / (n . d)
+            # position of the hit along the segment from its middle: u . (o + t d) - mid = t (u . d) - (mid - u . o)
+            along = t * self._ud - self._v1
+        # inside the segment, ahead of the origin; NaN (0/0, a ray along the segment's line) fails both tests
+        ok = (np.abs(along) <= self._half) & (t >= 0.0)
+        t = np.where(ok, t, np.inf)
+        idx = t.argmin(axis=1)
+        best = t[self._rows, idx]
+        far = best >= self.fan.max_range
+        pos = along[self._rows, idx] + self.segments.half[idx] if position else None
+        if far.any():
+            best[far] = self.fan.max_range
+            idx[far] = -1
+            if pos is not None:
+                pos[far] = 0.0
+        return (best, idx) if pos is None else (best, idx, pos)
+
+
+def cast_rays(
+    x: float, y: float, angles: Sequence[float] | np.ndarray, segments: np.ndarray, max_range: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Distances from ``(x, y)`` along rays at absolute ``angles`` (radians) to ``(m, 4)`` ``segments``.
+
+    See :meth:`BoundRays.cast` for the result; this one-off form prepares everything on each call.
+    """
+    return RayFan(angles, max_range).cast(x, y, 0.0, RaySegments(segments))
+
+
+class RayIndex:
+    """A :class:`RayFan` bound, per cell, to the wall segments its rays can hit from that cell.
+
+    ``near(cell)`` keeps the walls that a ray of at most ``fan.max_range`` from a point of ``cell``
+    can hit first: those within ``max_range`` of the cell (Euclidean distance between the cell's
+    square and the segment) whose floor side faces the cell (a ray that starts on the floor meets a
+    wall face from its floor side first). Extra segments (gates: two-sided) are added to every cell.
+
+    Args:
+        layout: the maze.
+        walls: ``(m, 4)`` wall segments as :func:`wall_segments` returns them (each a straight run of
+            wall faces on the same side of their cells).
+        fan: the rays.
+        extra: ``(k, 4)`` segments added to every cell's set, never culled (the episode's gates).
+    """
+
+    def __init__(self, layout: Layout, walls: np.ndarray, fan: RayFan, extra: np.ndarray | None = None) -> None:
+        self.layout = layout
+        self.fan = fan
+        self.walls = np.asarray(walls, dtype=np.float64).reshape(-1, 4)
+        self.extra = np.zeros((0, 4)) if extra is None else np.asarray(extra, dtype=np.float64).reshape(-1, 4)
+        self._floor_side = self._floor_sides()
+        self._walls_near: dict[Cell, np.ndarray] = {}  # shared with with_extra() copies
+        self._cache: dict[Cell, BoundRays] = {}
+        self._faces: dict[Cell, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def with_extra(self, extra: np.ndarray) -> RayIndex:
+        """The same walls and fan with other extra segments (shares the per-cell wall culling)."""
+        new = RayIndex.__new__(RayIndex)
+        new.layout, new.fan, new.walls = self.layout, self.fan, self.walls
+        new.extra = np.asarray(extra, dtype=np.float64).reshape(-1, 4)
+        new._floor_side, new._walls_near = self._floor_side, self._walls_near
+        new._cache, new._faces = {}, {}
+        return new
+
+    def _floor_sides(self) -> np.ndarray:
+        """``(m, 2)``: unit normal from each wall towards its floor side (zero where both or neither side is floor)."""
+        lay = self.layout
+        s = lay.cell_size
+        out = np.zeros((len(self.walls), 2))
+        for i, (x0, y0, x1, y1) in enumerate(self.walls.tolist()):
+            ln = math.hypot(x1 - x0, y1 - y0)
+            if ln == 0.0:
+                continue
+            ux, uy = (x1 - x0) / ln, (y1 - y0) / ln
+            h = min(s, ln) / 2
+            px, py = x0 + ux * h, y0 + uy * h  # middle of the run's first face
+            nx, ny = -uy, ux
+            a = lay.is_open(lay.cell_at(px + nx * s / 2, py + ny * s / 2))
+            b = lay.is_open(lay.cell_at(px - nx * s / 2, py - ny * s / 2))
+            if a != b:
+                out[i] = (nx, ny) if a else (-nx, -ny)
+        return out
+
+    def near(self, cell: Cell) -> BoundRays:
+        """The fan bound to the candidate segments for rays from ``cell`` (every segment for a cell off the floor)."""
+        got = self._cache.get(cell)
+        if got is None:
+            got = self._cache[cell] = self.fan.bind(RaySegments(self.candidates(cell)))
+        return got
+
+    @property
+    def no_face(self) -> int:
+        """The face key of "no wall face": ``layout.height * layout.width * 4``."""
+        return self.layout.height * self.layout.width * 4
+
+    def face_keys(self, cell: Cell) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Which wall face a ray from ``cell`` hits, as a lookup table over :meth:`near`'s segments.
+
+        Returns ``(first, last, keys)``: the face hit at position ``pos`` (from the segment's first end
+        point, :meth:`BoundRays.cast_with_position`) of candidate segment ``j`` has the key
+        ``keys[min(first[j] + max(0, floor(pos / cell_size)), last[j])]``, where a face ``(row, col, d)``
+        has the key ``(row * width + col) * 4 + d`` and extra segments (gates) have :attr:`no_face`.
+        ``first`` and ``last`` have one more entry, at index ``-1``, for rays that hit nothing.
+        """
+        got = self._faces.get(cell)
+        if got is None:
+            got = self._faces[cell] = self._face_table(cell)
+        return got
+
+    def _face_table(self, cell: Cell) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        lay = self.layout
+        s = lay.cell_size
+        segs = self.near(cell).segments.segments
+        n_walls = len(segs) - len(self.extra)
+        sides = {tuple(k): v for k, v in zip(self.walls.tolist(), self._floor_side.tolist(), strict=True)}
+        first, last, keys = [], [], []
+        for j, (x0, y0, x1, y1) in enumerate(segs.tolist()):
+            first.append(len(keys))
+            fs = sides.get((x0, y0, x1, y1)) if j < n_walls else None
+            ln = math.hypot(x1 - x0, y1 - y0)
+            if fs is None or fs == [0.0, 0.0] or ln == 0.0:
+                keys.append(self.no_face)
+            else:
+                ux, uy = (x1 - x0) / ln, (y1 - y0) / ln
+                d = {(0.0, -1.0): 0, (-1.0, 0.0): 1, (0.0, 1.0): 2, (1.0, 0.0): 3}[(fs[0], fs[1])]
+                for k in range(max(1, round(ln / s))):
+                    px = x0 + ux * (k + 0.5) * s + fs[0] * s / 2
+                    py = y0 + uy * (k + 0.5) * s + fs[1] * s / 2
+                    r, c = lay.cell_at(px, py)
+                    keys.append((r * lay.width + c) * 4 + d)
+            last.append(len(keys) - 1)
+        first.append(len(keys))  # index -1: no hit
+        last.append(len(keys))
+        keys.append(self.no_face)
+        return np.array(first, np.int64), np.array(last, np.int64), np.array(keys, np.int64)
+
+    def candidates(self, cell: Cell) -> np.ndarray:
+        """``(k, 4)``: the segments rays from ``cell`` may hit first (the culled walls, then every extra segment)."""
+        walls = self._walls_near.get(cell)
+        if walls is None:
+            walls = self._walls_near[cell] = self._cull(cell)
+        return np.concatenate([walls, self.extra])
+
+    def _cull(self, cell: Cell) -> np.ndarray:
+        lay = self.layout
+        w, fs = self.walls, self._floor_side
+        if not lay.is_open(cell):
+            return w
+        s = lay.cell_size
+        r, c = cell
+        bx0, bx1 = c * s, (c + 1) * s
+        by0, by1 = (lay.height - 1 - r) * s, (lay.height - r) * s
+        xmin, xmax = np.minimum(w[:, 0], w[:, 2]), np.maximum(w[:, 0], w[:, 2])
+        ymin, ymax = np.minimum(w[:, 1], w[:, 3]), np.maximum(w[:, 1], w[:, 3])
+        gx = np.maximum(0.0, np.maximum(xmin - bx1, bx0 - xmax))
+        gy = np.maximum(0.0, np.maximum(ymin - by1, by0 - ymax))
+        close = gx * gx + gy * gy <= self.fan.max_range**2
+        # floor side towards the cell: some corner of the cell's square strictly on that side
+        corners = np.array([[bx0, by0], [bx1, by0], [bx0, by1], [bx1, by1]])
+        side = (corners[None, :, 0] - w[:, None, 0]) * fs[:, None, 0]
+        side += (corners[None, :, 1] - w[:, None, 1]) * fs[:, None, 1]
+        facing = (side > 0).any(axis=1) | ~fs.any(axis=1)
+        return w[close & facing]
