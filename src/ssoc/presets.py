@@ -26,6 +26,26 @@ _CORRIDOR: dict[str, Any] = {
     "refit_first_beta": False,  # "only the first policy's termination function is not updated using BCE"
 }
 
+# The corridor with range finders (ssoc/CorridorRays-v0, docs/corridor.md): Table I except what vector observations
+# change. One ray frame (no frame stack: the factory stacks only images; one frame is enough to drive, see
+# tests/test_corridor_rays.py), the MLP encoder (an explicit "mlp"; "auto" picks it too for a flat float Box) with
+# mlp_hidden 256-256, and a budget in which the 3-option protocol runs through: 100k steps, each option stopped
+# after at most 30k of them if alpha has not fallen below alpha_min by then.
+_CORRIDOR_RAYS: dict[str, Any] = {
+    **_CORRIDOR,
+    "env": "ssoc/CorridorRays-v0",
+    "frame_stack": 0,
+    "encoder": "mlp",
+    "mlp_hidden": (256, 256),
+    "option_max_steps": 30_000,
+    "steps": 100_000,
+    "eval_every": 5000,
+}
+# What turns a pixel corridor preset into its range-finder version (with env set to the ...Rays-v0 id).
+CORRIDOR_RAYS_OVERRIDES: dict[str, Any] = {
+    k: _CORRIDOR_RAYS[k] for k in ("frame_stack", "encoder", "mlp_hidden", "option_max_steps", "eval_every")
+}
+
 # Table III - Atari River Raid (ssoc/RiverRaid-v0): K 4, alpha_min 0.01, gamma_beta 0.95, Nature-DQN CNN.
 _RIVERRAID: dict[str, Any] = {
     **_CORRIDOR,
@@ -108,6 +128,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         "frame_stack": 20,
         "steps": 300_000,
     },
+    # Range-finder corridor (minutes per run): SSOC with 3 options, SAC, and SOC with as many options.
+    "corridor-rays": {**_CORRIDOR_RAYS},
+    "corridor-rays-sac": {**_CORRIDOR_RAYS, "algo": "sac"},
+    "corridor-rays-soc": {**_CORRIDOR_RAYS, "algo": "soc", "max_options": 3},
     # --- External testbeds (optional extras; see docs/envs.md) ---
     # Table III - Atari River Raid: Nature-DQN CNN, discrete SAC, only the last 25 steps of each episode kept.
     "riverraid": {**_RIVERRAID, "max_options": 2, "steps": 400_000},
@@ -190,6 +214,7 @@ DEFAULT_PRESET_FOR_ENV = {
     "ssoc/CorridorColor-v0": "corridor-color",
     "ssoc/CorridorInstruction-v0": "corridor-instruction",
     "ssoc/CorridorArrows-v0": "corridor-arrows",
+    "ssoc/CorridorRays-v0": "corridor-rays",
     "ssoc/RiverRaid-v0": "riverraid",
     "ssoc/Duckietown-v0": "duckietown",
     "ssoc/DuckietownArrows-v0": "duckietown-arrows",

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 from ssoc.errors import UserError
 from ssoc.experiments.sweep import Arm
+from ssoc.presets import CORRIDOR_RAYS_OVERRIDES
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,11 @@ def _sac(preset: str, algo: str = "sac") -> Arm:
     return Arm(algo, algo, preset)
 
 
+def _rays(arm: Arm, env: str) -> Arm:
+    """``arm`` on the range-finder version ``env`` of its corridor (vector observations, MLP encoder)."""
+    return Arm(arm.label, arm.algo, arm.preset, {**CORRIDOR_RAYS_OVERRIDES, **arm.overrides, "env": env})
+
+
 EXPERIMENTS: dict[str, Experiment] = {
     e.name: e
     for e in [
@@ -45,6 +51,31 @@ EXPERIMENTS: dict[str, Experiment] = {
             "corridor-color-3", "Fig. navigation_4", "SSOC (3 options) learns the colour cues better than SAC",
             (Arm("ssoc", "ssoc", "corridor-color"), _sac("corridor-color")), 400_000,
             extra_metrics=("success",),
+        ),
+        # The same comparisons on the range-finder corridors (ssoc/Corridor*Rays-v0): not in the paper, minutes per
+        # run. The instruction task has no rays version here: its SAC + HER arm relabels the goal entry of a Dict
+        # observation, and the rays observation appends the one-hot to one flat vector.
+        Experiment(
+            "corridor-rays-3", "(rays) Fig. navigation_3", "As corridor-3, with range finders instead of pixels",
+            (Arm("ssoc", "ssoc", "corridor-rays"), Arm("sac", "sac", "corridor-rays-sac"),
+             Arm("soc", "soc", "corridor-rays-soc")), 100_000,
+        ),
+        Experiment(
+            "corridor-rays-4", "(rays) Fig. policy_4", "As corridor-4, with range finders instead of pixels",
+            (Arm("ssoc", "ssoc", "corridor-rays", {"max_options": 4}), Arm("sac", "sac", "corridor-rays-sac"),
+             Arm("soc", "soc", "corridor-rays-soc", {"max_options": 4})), 130_000,
+        ),
+        Experiment(
+            "corridor-color-rays-3", "(rays) Fig. navigation_4", "As corridor-color-3, range finders + cue colours",
+            (_rays(Arm("ssoc", "ssoc", "corridor-color"), "ssoc/CorridorColorRays-v0"),
+             _rays(_sac("corridor-color"), "ssoc/CorridorColorRays-v0")), 100_000,
+            extra_metrics=("success",),
+        ),
+        Experiment(
+            "corridor-arrows-rays", "(rays) Fig. arrow_env", "As corridor-arrows, range finders + goal one-hot",
+            (_rays(Arm("ssoc", "ssoc", "corridor-arrows"), "ssoc/CorridorArrowsRays-v0"),
+             _rays(_sac("corridor-arrows"), "ssoc/CorridorArrowsRays-v0")), 100_000,
+            extra_metrics=("success", "episode_return"),
         ),
         Experiment(
             "duckietown-2", "Fig. duckie_results", "SSOC (2 options) stays on the road longer than SAC",
