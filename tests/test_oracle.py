@@ -149,3 +149,28 @@ def test_roc_auc_by_hand():
     assert roc_auc(np.array([0.5, 0.5]), np.array([0, 1])) == pytest.approx(0.5)  # a tie counts one half
     assert roc_auc(np.array([0.9, 0.1]), np.array([1, 0])) == 1.0
     assert np.isnan(roc_auc(np.array([0.2, 0.3]), np.array([1, 1])))
+
+
+def test_corridor_rays_oracle_matches_a_brute_force_rollout():
+    """On the rays corridor (deterministic given the simulator state): option 1 drives straight; the oracle's
+    value from a mid-episode state equals gamma^j for the j a plain replay of the episode finds."""
+    cfg = tiny_config(algo="ssoc", env="ssoc/CorridorRays-v0", max_options=1, gamma_beta=0.95)
+    env = make_env(cfg.env)
+    agent = SSOCAgent(env.observation_space, env.action_space, cfg)
+    agent.options[0].learner.act_tensor = lambda o, deterministic=False: torch.zeros((1, 1))
+    oracle = TerminationOracle.from_config(agent.cfg)
+    env.reset(seed=3)
+    for _ in range(3):
+        assert not env.step(np.array([0.1], np.float32))[2]
+    state = env.unwrapped.get_state()
+    replay = make_env(cfg.env)
+    replay.reset(seed=3)
+    for _ in range(3):
+        replay.step(np.array([0.1], np.float32))
+    j = 0
+    while not replay.step(np.array([0.0], np.float32))[2]:
+        j += 1
+    want = 0.95**j if j < oracle.horizon else 0.0
+    assert oracle.value(agent, env, 1, np.array([0.0], np.float32)) == pytest.approx(want)
+    assert 0 < j < oracle.horizon  # the case is not trivial
+    assert env.unwrapped.get_state()["pose"] == state["pose"]  # the source env is where it was
