@@ -174,3 +174,15 @@ def test_corridor_rays_oracle_matches_a_brute_force_rollout():
     assert oracle.value(agent, env, 1, np.array([0.0], np.float32)) == pytest.approx(want)
     assert 0 < j < oracle.horizon  # the case is not trivial
     assert env.unwrapped.get_state()["pose"] == state["pose"]  # the source env is where it was
+
+
+def test_decision_horizon_decides_the_threshold_exactly():
+    agent = two_option_agent(gamma_beta=0.9)
+    oracle = TerminationOracle.from_config(agent.cfg)
+    assert oracle.horizon == 44 and oracle.decision_horizon(0.5) == 7  # 0.9^6 = 0.53 > 0.5 > 0.9^7 = 0.48
+    for x in np.linspace(-0.9, 0.9, 19):
+        env = drift_at(float(x), sign=-1.0)
+        full = oracle.value(agent, env, 1, np.array([-1.0], np.float32))
+        short = oracle.value(agent, env, 1, np.array([-1.0], np.float32), threshold=0.5)
+        assert (full > 0.5) == (short > 0.5)
+        assert short == full or short == 0.0

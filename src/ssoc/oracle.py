@@ -150,16 +150,30 @@ class TerminationOracle:
             deterministic=cfg.eval_deterministic,
         )
 
-    def value(self, agent: SSOCAgent, source: gym.Env, n: int, action: Any) -> float:
-        """oracle_{1..n}(s, a) for the state s that ``source`` is in now, options 1..n of ``agent``."""
+    def decision_horizon(self, threshold: float) -> int:
+        """Steps a deterministic continuation needs to decide [value > threshold]: a failure at the j-th action
+        gives gamma_beta^j, above the threshold iff j < log(threshold) / log(gamma_beta)."""
+        if not 0.0 < threshold < 1.0 or self.gamma_beta <= 0.0:
+            return self.horizon
+        return min(self.horizon, int(math.floor(math.log(threshold) / math.log(self.gamma_beta))) + 1)
+
+    def value(self, agent: SSOCAgent, source: gym.Env, n: int, action: Any, *, threshold: float | None = None) -> float:
+        """oracle_{1..n}(s, a) for the state s that ``source`` is in now, options 1..n of ``agent``.
+
+        ``threshold``: the caller only needs [value > threshold] (oracle selection); with deterministic actions
+        the continuations then stop after :meth:`decision_horizon` steps, which decides it exactly (the value
+        returned is then 0 where the failure lies beyond that horizon)."""
         snap = snapshot(source)
         self.queries += 1
         total = 0.0
         g = self.gamma_beta
+        horizon = self.horizon
+        if threshold is not None and self.deterministic:
+            horizon = self.decision_horizon(threshold)
         for _ in range(self.continuations):
             restore(self.env, snap)
             left = time_left(self.env)
-            limit = self.horizon if left is None else min(self.horizon, left)
+            limit = horizon if left is None else min(horizon, left)
             a, j = action, 0
             while True:
                 obs, _, terminated, truncated, info = self.env.step(a)

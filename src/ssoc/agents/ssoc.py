@@ -265,12 +265,15 @@ class SSOCAgent:
         """beta~_{1..i+1}(s, a): the nested classifier of options 1..i+1 (0-based ``i``) at option i+1's action,
         or, in oracle mode, the oracle's failure probability of options 1..i+1 from the bound env's state."""
         if self.cfg.ssoc_oracle == "select":
-            return self.oracle_value(i + 1, self._to_env(action_env)) > self.cfg.beta_threshold
+            thr = self.cfg.beta_threshold
+            return self.oracle_value(i + 1, self._to_env(action_env), threshold=thr) > thr
         option = self.options[i]
         a = action_env if self.discrete else option.learner.to_unit_action(action_env.float())
         return bool(torch.sigmoid(option.beta(obs_t, a))[0] > self.cfg.beta_threshold)
 
-    def oracle_value(self, n: int, action: Any, env: gym.Env | None = None) -> float:
+    def oracle_value(
+        self, n: int, action: Any, env: gym.Env | None = None, *, threshold: float | None = None
+    ) -> float:
         """Ground-truth failure value of options 1..n taking ``action`` in ``env``'s current state (the
         bound env by default): see :class:`ssoc.oracle.TerminationOracle`."""
         from ssoc.oracle import TerminationOracle
@@ -280,7 +283,7 @@ class SSOCAgent:
         env = env if env is not None else getattr(self, "_bound_env", None)
         if env is None:
             raise RuntimeError("oracle selection needs the environment: call agent.bind_env(env) first")
-        return self._oracle.value(self, env, n, action)
+        return self._oracle.value(self, env, n, action, threshold=threshold)
 
     @torch.no_grad()
     def execute(
