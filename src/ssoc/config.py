@@ -95,7 +95,13 @@ class RunConfig:
     oracle_horizon: int = 0  # steps each continuation runs; 0: the gamma_beta horizon (gamma_beta^h < 0.01)
     # Soft Option Critic baseline (algo soc; the number of options is max_options)
     soc_option_temperature: float = 0.1  # alpha_Omega of the policy over options softmax(Q_Omega / alpha_Omega)
-    soc_termination_margin: float = 0.01  # xi of the termination loss beta (Q_Omega - V_Omega + xi)
+    soc_termination_margin: float = 0.01  # xi of the termination loss beta (Q_Omega - V_Omega + xi + eta)
+    # eta, Harb et al.'s deliberation cost: paid at each termination in the critic target, U = (1 - beta) Q_Omega +
+    # beta (V_Omega - eta), and added to xi in the termination loss; 0: the option-critic of Bacon et al.
+    soc_deliberation_cost: float = 0.0
+    # Q_Omega(s, o): "learned" = a value head V(s, o) regressed on E_a[min Q - alpha log pi] (unbiased); "sampled" =
+    # one sampled action per option (runs before 2026-12-16; biased: SOC switched at almost every step)
+    soc_option_value: Literal["learned", "sampled"] = "learned"
     # SAC + HER + prioritized replay baseline (algo sac-her)
     her_relabel: bool = True  # False: SAC + prioritized replay only
     her_goal_key: str = "auto"  # observation entry holding the goal one-hot; auto: "instruction" or "goal"
@@ -286,6 +292,8 @@ FIELD_RULES: dict[str, Rule] = {
     "oracle_horizon": _only(_int(0), *_SSOC),  # 0: the gamma_beta horizon
     "soc_option_temperature": _only(_float(0, lo_open=True), *_SOC),
     "soc_termination_margin": _only(_float(0), *_SOC),
+    "soc_deliberation_cost": _only(_float(0), *_SOC),
+    "soc_option_value": _only(_literal("soc_option_value"), *_SOC),
     "her_relabel": _only(_BOOL, *_HER),
     "her_goal_key": _only(_NAME, *_HER),
     "her_info_key": _only(_NAME, *_HER),
@@ -352,13 +360,14 @@ def unread_fields(cfg: RunConfig, names: Iterable[str]) -> list[str]:
 
 
 # Fields added after runs existed, with the behaviour those older runs had: a config.json that lacks the field
-# resumes with this value rather than today's default (see ssoc.trainer.load_run_config). All of them concern
-# SSOC's termination learning, so other algorithms' runs are not warned about them.
+# resumes with this value rather than today's default (see ssoc.trainer.load_run_config). They concern SSOC's
+# termination learning and SOC's option values; the trainer warns only SSOC runs about them.
 LEGACY_VALUES: dict[str, Any] = {
     "beta_td_on_all_steps": False,
     "beta_td_next_action": "stored",
     "ssoc_selection": "top_down",
     "ssoc_warmup": "env",
+    "soc_option_value": "sampled",
 }
 
 
