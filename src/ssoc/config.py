@@ -72,6 +72,9 @@ class RunConfig:
     # a_{t+1} in beta's TD target where the new option acts at s_{t+1}: "policy" = drawn from pi_k at update time
     # (like a SAC critic target), "stored" = the action executed then (evaluates an older pi_k)
     beta_td_next_action: Literal["policy", "stored"] = "policy"
+    # beta's encoder: "own" = its own, trained by its loss (the paper's separate network); "critic" = a head on the
+    # option's critic encoder, read without gradients (its target on the critic's target encoder): no encoder pass
+    beta_encoder: Literal["own", "critic"] = "own"
     refit_first_beta: bool = False  # the corridor paper setting does not refit option 1's beta
     bce_rollout_transitions: int = 1000  # buffer D of Algorithm 1 (paper: at most 1000)
     bce_steps: int = 500
@@ -278,6 +281,7 @@ FIELD_RULES: dict[str, Rule] = {
     "handover_terminal": _only(_BOOL, *_SSOC),
     "beta_td_on_all_steps": _only(_BOOL, *_SSOC),
     "beta_td_next_action": _only(_literal("beta_td_next_action"), *_SSOC),
+    "beta_encoder": _only(_literal("beta_encoder"), *_SSOC),
     "refit_first_beta": _only(_BOOL, *_SSOC),
     "bce_rollout_transitions": _only(_int(1), *_SSOC),
     "bce_steps": _only(_int(1), *_SSOC),

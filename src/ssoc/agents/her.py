@@ -175,6 +175,7 @@ class HERAgent:
 
     # ------------------------------------------------------------------ acting
     def begin_episode(self, training: bool) -> None:
+        self.learner.clear_frame_caches()
         if training:
             self.episode = []  # an episode cut by the step budget is never committed
 

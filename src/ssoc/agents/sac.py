@@ -37,6 +37,8 @@ from ssoc.nets import (
     ObservationEncoder,
     QHead,
     TwinQ,
+    clear_frame_caches,
+    fast_paths,
     obs_to_tensors,
 )
 from ssoc.replay import Batch, ReplayBuffer
@@ -144,12 +146,30 @@ class SACLearner(nn.Module):
     @torch.no_grad()
     def act_tensor(self, obs: dict, deterministic: bool = False) -> torch.Tensor:
         """Actions in the environment's units for a batch of observation tensors."""
-        s = self._actor_features(obs)
+        return self.act_from_features(self._actor_features(obs), deterministic)
+
+    @torch.no_grad()
+    def act_from_features(self, s_actor: torch.Tensor, deterministic: bool = False) -> torch.Tensor:
+        """:meth:`act_tensor` from the actor's features at hand."""
         if self.discrete:
-            probs, _ = self.actor(s)
+            probs, _ = self.actor(s_actor)
             return probs.argmax(-1) if deterministic else torch.multinomial(probs, 1).squeeze(-1)
-        a, _ = self.actor.sample(s, deterministic=deterministic)
+        if fast_paths():
+            a = self.actor.act(s_actor, deterministic=deterministic)
+        else:
+            a, _ = self.actor.sample(s_actor, deterministic=deterministic)
         return a * self.action_scale + self.action_bias
+
+    @torch.no_grad()
+    def batch_features(self, obs: dict, next_obs: dict) -> dict[str, torch.Tensor]:
+        """The features ``update(..., features=)`` reports, for another batch with today's weights."""
+        s, s_next = self.encoder.forward_pair(obs, next_obs)
+        s_next_actor = s_next if self.actor_encoder is None else self.actor_encoder(next_obs)
+        return {"obs": s, "next_actor": s_next_actor, "next_target": self.target_encoder(next_obs)}
+
+    def clear_frame_caches(self) -> None:
+        """Drop the encoders' acting caches (episode starts; see :func:`ssoc.nets.clear_frame_caches`)."""
+        clear_frame_caches(self)
 
     def act(self, obs: object, deterministic: bool = False) -> np.ndarray | int:
         """One numpy observation -> one action (numpy array, or int for discrete)."""
@@ -162,11 +182,25 @@ class SACLearner(nn.Module):
 
     # ------------------------------------------------------------------ learning
     @torch.no_grad()
-    def critic_target(self, next_obs: dict, reward: torch.Tensor, terminal: torch.Tensor) -> torch.Tensor:
-        """y = r + gamma (1 - d) V'(s'): the soft value V' of the target critics under the current actor."""
+    def critic_target(
+        self,
+        next_obs: dict,
+        reward: torch.Tensor,
+        terminal: torch.Tensor,
+        s_next_actor: torch.Tensor | None = None,
+        features: dict | None = None,
+    ) -> torch.Tensor:
+        """y = r + gamma (1 - d) V'(s'): the soft value V' of the target critics under the current actor.
+
+        ``s_next_actor``: the actor's features of s' where the caller has them (``update`` gets them from
+        :meth:`ObservationEncoder.forward_pair`). ``features``: filled with the target encoder's features of s'
+        (``"next_target"``) and the actor features of s' (``"next_actor"``)."""
         alpha = self.log_alpha.exp()
-        s_next_actor = self._actor_features(next_obs)
+        if s_next_actor is None:
+            s_next_actor = self._actor_features(next_obs)
         s_next_targ = self.target_encoder(next_obs)
+        if features is not None:
+            features.update(next_target=s_next_targ, next_actor=s_next_actor)
         if self.discrete:
             p_next, logp_next = self.actor(s_next_actor)
             q1t, q2t = self.target_critic(s_next_targ)
@@ -182,12 +216,22 @@ class SACLearner(nn.Module):
         batch: dict,
         reward: torch.Tensor | None = None,
         terminal: torch.Tensor | None = None,
+        features: dict | None = None,
     ) -> dict[str, float]:
         """One SAC gradient step on a tensor batch (see :func:`batch_to_tensors`).
 
         ``reward`` / ``terminal`` replace the batch's reward and termination flags (SSOC's option reward
         and hand-over). Returns the scalar metrics of the step and, under ``"td_error"``, the per-sample
-        absolute TD errors (for prioritized replay).
+        absolute TD errors (for prioritized replay). ``features``: filled with this step's encoder features,
+        detached, as computed before its optimizer steps: the critic encoder's of s (``"obs"``), the target
+        encoder's of s' (``"next_target"``) and the actor's of s' (``"next_actor"``), for SSOC's termination
+        network on the critic encoder (``beta_encoder="critic"``).
+
+        The online encoder of the actor's features encodes s' (no gradients, for the target's action) with the
+        weights it encodes s with (the critic's encoder before the critic step, or the actor's own encoder,
+        which the critic step does not touch), so both come from one :meth:`ObservationEncoder.forward_pair`
+        call that encodes the K + 1 distinct frames of (s, s') once. The target encoder has other weights and
+        encodes s' on its own.
         """
         cfg = self.cfg
         obs, next_obs, act = batch["obs"], batch["next_obs"], batch["action"]
@@ -196,9 +240,17 @@ class SACLearner(nn.Module):
         w = batch["weights"]
         alpha = self.log_alpha.detach().exp()
 
-        y = self.critic_target(next_obs, r, done)
+        s = s_actor_own = None
+        if self.actor_encoder is None:
+            s, s_next_actor = self.encoder.forward_pair(obs, next_obs)
+        else:  # the actor's encoder on s (with gradients, for the actor loss) and s' (the target's action)
+            s_actor_own, s_next_actor = self.actor_encoder.forward_pair(obs, next_obs)
+        y = self.critic_target(next_obs, r, done, s_next_actor=s_next_actor, features=features)
 
-        s = self.encoder(obs)
+        if s is None:
+            s = self.encoder(obs)
+        if features is not None:
+            features["obs"] = s.detach()
         if self.discrete:
             q1_all, q2_all = self.critic(s)
             idx = act.long().view(-1, 1)
@@ -210,7 +262,7 @@ class SACLearner(nn.Module):
         critic_loss.backward()
         self.critic_opt.step()
 
-        s_actor = self._actor_features(obs, critic_features=s)
+        s_actor = s.detach() if s_actor_own is None else s_actor_own
         s_crit = s.detach()
         if self.discrete:
             probs, logp = self.actor(s_actor)
@@ -296,7 +348,7 @@ class SACAgent:
         self.finished = False
 
     def begin_episode(self, training: bool) -> None:
-        pass
+        self.learner.clear_frame_caches()
 
     def act_info(self) -> dict:
         return {}

@@ -73,20 +73,41 @@ from ssoc.replay import ReplayBuffer
 
 
 class TerminationNet(nn.Module):
-    """beta(s, a): own image encoder + the Q architecture + sigmoid (``forward`` returns logits)."""
+    """beta(s, a): an image encoder's features + the Q architecture + sigmoid (``forward`` returns logits).
 
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space, cfg: RunConfig) -> None:
+    Without ``encoder`` (``beta_encoder="own"``, the default) beta has its own encoder, trained by its loss (the
+    paper's separate network). With ``encoder`` (``"critic"``: the option's critic encoder; its polyak target for
+    beta's target network) beta is a head on that encoder's features, read without gradients: the encoder is not a
+    submodule (not in ``parameters()``, ``state_dict()`` or ``.to()``), so neither beta's TD loss nor the BCE refit
+    of a frozen option can change the option's policy or critics, and an update needs no encoder pass of its own
+    (:meth:`SSOCAgent._update` passes the features of the SAC step on the same batch)."""
+
+    def __init__(
+        self,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        cfg: RunConfig,
+        encoder: ObservationEncoder | None = None,
+    ) -> None:
         super().__init__()
-        self.encoder = ObservationEncoder(observation_space, cfg.encoder_config())
+        self.encoder = ObservationEncoder(observation_space, cfg.encoder_config()) if encoder is None else None
+        self._shared = None if encoder is None else (encoder,)  # a tuple: not registered as a submodule
         self.discrete = isinstance(action_space, gym.spaces.Discrete)
-        d = self.encoder.out_dim
+        d = (self.encoder or encoder).out_dim
         if self.discrete:
             self.head: nn.Module = DiscreteTerminationHead(d, int(action_space.n), cfg.hidden)
         else:
             self.head = TerminationHead(d, int(np.prod(action_space.shape)), cfg.hidden, cfg.action_embed)
 
-    def forward(self, obs: dict, action: torch.Tensor) -> torch.Tensor:
-        s = self.encoder(obs)
+    def features(self, obs: dict) -> torch.Tensor:
+        if self._shared is None:
+            return self.encoder(obs)
+        with torch.no_grad():
+            return self._shared[0](obs)
+
+    def forward(self, obs: dict, action: torch.Tensor, features: torch.Tensor | None = None) -> torch.Tensor:
+        """Logits of beta(s, a); ``features``: the encoder's features of ``obs`` where the caller has them."""
+        s = self.features(obs) if features is None else features
         if self.discrete:
             return self.head(s).gather(1, action.long().view(-1, 1)).squeeze(1)
         return self.head(s, action.float())
@@ -220,8 +241,10 @@ class SSOCAgent:
 
     def _make_option(self) -> Option:
         learner = SACLearner(self.observation_space, self.action_space, self.cfg.sac_config(), self.device)
-        beta = TerminationNet(self.observation_space, self.action_space, self.cfg).to(self.device)
-        beta_target = copy.deepcopy(beta).requires_grad_(False)
+        shared = learner.encoder if self.cfg.beta_encoder == "critic" else None
+        beta = TerminationNet(self.observation_space, self.action_space, self.cfg, shared).to(self.device)
+        # a polyak copy of beta; on the critic encoder, it reads the critic's target encoder
+        beta_target = copy.deepcopy(beta, {id(learner.encoder): learner.target_encoder}).requires_grad_(False)
         return Option(learner, beta, beta_target, make_adam(beta.parameters(), lr=self.cfg.lr))
 
     def _make_buffers(self) -> None:
@@ -491,19 +514,27 @@ class SSOCAgent:
         cfg, opt = self.cfg, self.current
         b = batch_to_tensors(self.buffer.sample(cfg.batch_size), self.observation_space, self.device)
         ex = b["extras"]
-        m = opt.learner.update(b, reward=ex["r_option"].float(), terminal=ex["done_option"].float())
+        # beta on the critic encoder: the features of s, s' this SAC step computes (same batch), else of beta's batch
+        feats: dict | None = {} if cfg.beta_encoder == "critic" else None
+        m = opt.learner.update(b, reward=ex["r_option"].float(), terminal=ex["done_option"].float(), features=feats)
         m.pop("td_error", None)
         # eq. (td_update): beta(s, a) <- r_beta + gamma_beta * beta'(s', a'), on the combined policy's transitions
         if self.beta_buffer is not None:
             b = batch_to_tensors(self.beta_buffer.sample(cfg.batch_size), self.observation_space, self.device)
             ex = b["extras"]
+            if feats is not None:
+                feats = opt.learner.batch_features(b["obs"], b["next_obs"])
         next_a = torch.stack([ex[f"next_action_{j}"] for j in range(self._act_dim)], dim=1).float()
         if cfg.beta_td_next_action == "policy":  # the replay then holds next_new_acts (observe)
             # a_{t+1} ~ pi_k(s_{t+1}) now, as in a SAC critic target, where pi_k acts at s_{t+1}: the stored
             # action came from an older, more random pi_k, and beta would estimate that policy's failures.
             # The frozen options' stored actions are still theirs.
             with torch.no_grad():
-                fresh = opt.learner.act_tensor(b["next_obs"], deterministic=False).float().view(len(next_a), -1)
+                if feats is None:
+                    fresh = opt.learner.act_tensor(b["next_obs"], deterministic=False)
+                else:
+                    fresh = opt.learner.act_from_features(feats["next_actor"], deterministic=False)
+                fresh = fresh.float().view(len(next_a), -1)
             next_a = torch.where(ex["next_new_acts"].view(-1, 1) > 0.5, fresh, next_a)
         a = b["action"]
         if self.discrete:
@@ -512,10 +543,13 @@ class SSOCAgent:
             a = opt.learner.to_unit_action(a.float())
             next_a = opt.learner.to_unit_action(next_a)
         with torch.no_grad():
-            y = ex["r_beta"].float() + cfg.gamma_beta * (1.0 - b["terminated"]) * torch.sigmoid(
+            target_logits = (
                 opt.beta_target(b["next_obs"], next_a)
+                if feats is None
+                else opt.beta_target(b["next_obs"], next_a, features=feats["next_target"])
             )
-        logits = opt.beta(b["obs"], a)
+            y = ex["r_beta"].float() + cfg.gamma_beta * (1.0 - b["terminated"]) * torch.sigmoid(target_logits)
+        logits = opt.beta(b["obs"], a) if feats is None else opt.beta(b["obs"], a, features=feats["obs"])
         beta_loss = F.binary_cross_entropy_with_logits(logits, y)
         opt.beta_opt.zero_grad(set_to_none=True)
         beta_loss.backward()
