@@ -294,9 +294,7 @@ class SSOCAgent:
         a = action_env if self.discrete else option.learner.to_unit_action(action_env.float())
         return bool(torch.sigmoid(option.beta(obs_t, a))[0] > self.cfg.beta_threshold)
 
-    def oracle_value(
-        self, n: int, action: Any, env: gym.Env | None = None, *, threshold: float | None = None
-    ) -> float:
+    def oracle_value(self, n: int, action: Any, env: gym.Env | None = None, *, threshold: float | None = None) -> float:
         """Ground-truth failure value of options 1..n taking ``action`` in ``env``'s current state (the
         bound env by default): see :class:`ssoc.oracle.TerminationOracle`."""
         from ssoc.oracle import TerminationOracle
