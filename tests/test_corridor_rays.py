@@ -492,8 +492,12 @@ def test_rays_presets_and_a_tiny_training_run(tmp_path):
     for name, algo in [("corridor-rays", "ssoc"), ("corridor-rays-sac", "sac"), ("corridor-rays-soc", "soc")]:
         cfg = build_config(name)
         assert (cfg.env, cfg.algo, cfg.frame_stack, cfg.encoder) == ("ssoc/CorridorRays-v0", algo, 0, "mlp")
-        assert cfg.max_options == 3 and cfg.steps >= 3 * cfg.option_max_steps and cfg.eval_every == 5000
+        assert cfg.max_options == 3 and cfg.eval_every == 5000
+        assert cfg.option_max_steps >= cfg.steps  # the paper's stop rule alone (alpha < alpha_min)
         assert (cfg.lr, cfg.batch_size, cfg.buffer_size, cfg.alpha_min) == (3e-4, 16, 10_000, 0.1)  # Table I
+    composition = build_config("corridor-rays-random")
+    assert composition.env_kwargs == {"layout": "random"} and composition.alpha_min == 0.5
+    assert composition.refit_first_beta and build_config("corridor-rays-random-sac").algo == "sac"
     assert DEFAULT_PRESET_FOR_ENV["ssoc/CorridorRays-v0"] == "corridor-rays"
     tiny = dict(steps=120, learning_starts=40, batch_size=8, hidden=(16,), mlp_hidden=(16,), eval_every=0)
     tiny.update(eval_episodes=1, checkpoint_every=120, log_every=60, threads=1, option_max_steps=60)

@@ -29,21 +29,31 @@ _CORRIDOR: dict[str, Any] = {
 # The corridor with range finders (ssoc/CorridorRays-v0, docs/corridor.md): Table I except what vector observations
 # change. One ray frame (no frame stack: the factory stacks only images; one frame is enough to drive, see
 # tests/test_corridor_rays.py), the MLP encoder (an explicit "mlp"; "auto" picks it too for a flat float Box) with
-# mlp_hidden 256-256, and a budget in which the 3-option protocol runs through: 100k steps, each option stopped
-# after at most 30k of them if alpha has not fallen below alpha_min by then.
+# mlp_hidden 256-256. The paper's stop rule only (alpha < alpha_min; no option step budget): on the shipped maze
+# option 1 drives it whole before alpha_min, and options 2-3 then never act, so they run to the step budget
+# (results.md, "Rays corridor").
 _CORRIDOR_RAYS: dict[str, Any] = {
     **_CORRIDOR,
     "env": "ssoc/CorridorRays-v0",
     "frame_stack": 0,
     "encoder": "mlp",
     "mlp_hidden": (256, 256),
-    "option_max_steps": 30_000,
     "steps": 100_000,
     "eval_every": 5000,
 }
+# The composition test on rays (results.md): a new random maze every episode, and alpha_min 0.5 (not the paper's
+# 0.1) so that option 1 stops while it still fails at some turns, leaving work for options 2 and 3; option 1's
+# beta refit by BCE too (the paper skips that on the corridor; here it decided whether the options add up).
+_CORRIDOR_RAYS_RANDOM: dict[str, Any] = {
+    **_CORRIDOR_RAYS,
+    "env_kwargs": {"layout": "random"},
+    "alpha_min": 0.5,
+    "refit_first_beta": True,
+    "steps": 120_000,
+}
 # What turns a pixel corridor preset into its range-finder version (with env set to the ...Rays-v0 id).
 CORRIDOR_RAYS_OVERRIDES: dict[str, Any] = {
-    k: _CORRIDOR_RAYS[k] for k in ("frame_stack", "encoder", "mlp_hidden", "option_max_steps", "eval_every")
+    k: _CORRIDOR_RAYS[k] for k in ("frame_stack", "encoder", "mlp_hidden", "eval_every")
 }
 
 # Table III - Atari River Raid (ssoc/RiverRaid-v0): K 4, alpha_min 0.01, gamma_beta 0.95, Nature-DQN CNN.
@@ -132,6 +142,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     "corridor-rays": {**_CORRIDOR_RAYS},
     "corridor-rays-sac": {**_CORRIDOR_RAYS, "algo": "sac"},
     "corridor-rays-soc": {**_CORRIDOR_RAYS, "algo": "soc", "max_options": 3},
+    "corridor-rays-random": {**_CORRIDOR_RAYS_RANDOM},
+    "corridor-rays-random-sac": {**_CORRIDOR_RAYS_RANDOM, "algo": "sac"},
     # --- External testbeds (optional extras; see docs/envs.md) ---
     # Table III - Atari River Raid: Nature-DQN CNN, discrete SAC, only the last 25 steps of each episode kept.
     "riverraid": {**_RIVERRAID, "max_options": 2, "steps": 400_000},

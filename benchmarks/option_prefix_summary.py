@@ -1,0 +1,38 @@
+"""One table over many runs from the JSON files of ``ssoc_option_prefixes.py --json``: per run, the evaluation
+length of options 1, 1..2, 1..3 (by one action rule), whether each added option kept or lengthened the mean
+episode, the ratio of the full set to option 1 alone, and each nested beta's AUC against the oracle.
+
+    .venv/bin/python benchmarks/option_prefix_summary.py docs/evidence/rays-composition/*.json [--actions mean]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("files", nargs="+", type=Path)
+    ap.add_argument("--actions", choices=["mean", "sampled"], default="mean")
+    args = ap.parse_args()
+    print("| run | selection | 1 | 1..2 | 1..3 | never shorter | 1..3 / 1 | beta AUC (1 / 1..2 / 1..3) |")
+    print("|---|---|---:|---:|---:|:---:|---:|---|")
+    for f in args.files:
+        for entry in json.loads(f.read_text()):
+            rows = sorted((r for r in entry["prefixes"] if r["actions"] == args.actions), key=lambda r: r["options"])
+            lens = [r["length_mean"] for r in rows]
+            cells = [f"{r['length_mean']:.1f} +- {r['length_std']:.1f}" for r in rows] + ["-"] * (3 - len(rows))
+            monotone = all(b >= a for a, b in zip(lens, lens[1:], strict=False))
+            ratio = lens[-1] / lens[0] if lens and lens[0] > 0 else float("nan")
+            aucs = " / ".join("-" if r["auc"] != r["auc"] else f"{r['auc']:.2f}" for r in entry.get("beta", [])) or "-"
+            run = "/".join(Path(entry["run"]).parts[-3:])
+            print(
+                f"| {run} | {entry['selection']} | {' | '.join(cells[:3])} | {'yes' if monotone else 'no'} | "
+                f"{ratio:.2f} | {aucs} |"
+            )
+
+
+if __name__ == "__main__":
+    main()
