@@ -59,8 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "demo",
         help="the main job: train SSOC on the corridor with the demo preset, then evaluate",
-        description="Train SSOC on ssoc/Corridor-v0 (preset 'demo'), evaluate it, write a video "
-        "and the option map into the run directory.",
+        description="Train SSOC with three options on the rays corridor (preset 'demo': random mazes, the "
+        "paper's alpha_min stop rule), evaluate it, write a 3D video with the acting option marked and the option "
+        "map into the run directory. --preset demo-pixels runs the pixel corridor instead.",
     )
     p.add_argument("--out", type=Path, default=Path("runs/demo"))
     p.add_argument("--preset", default="demo")

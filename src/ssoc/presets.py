@@ -170,8 +170,19 @@ PRESETS: dict[str, dict[str, Any]] = {
         "goal_terminations": True,
         "steps": 300_000,
     },
-    # A few-minute SSOC run on the plain corridor for `make demo`: same networks, small budgets.
+    # `make demo`: SSOC trained to completion on the rays corridor (the composition-test preset, seed 0: three
+    # options end by alpha_min after ~75k steps; a few minutes on one core), evaluated in the 3D view.
     "demo": {
+        **_CORRIDOR_RAYS_RANDOM,
+        "steps": 100_000,
+        "eval_every": 0,
+        "eval_episodes": 5,
+        "checkpoint_every": 10_000,
+        "log_every": 1000,
+    },
+    # The earlier demo on the pixel corridor (`ssoc demo --preset demo-pixels`): the paper's networks with K = 4
+    # and small budgets, so that three options finish in minutes; it shows the machinery, not a trained driver.
+    "demo-pixels": {
         **_CORRIDOR,
         "frame_stack": 4,
         "steps": 4500,
