@@ -795,6 +795,7 @@ def write_option_figures(
     written = {"options": str(run_dir / "options.json")}
     write_json_atomic(run_dir / "options.json", agent.history)
     env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs, render_mode="rgb_array")
+    prev_env = agent.bind_env(env)  # oracle selection reads this env's state
     try:
         positions, options, frames = [], [], []
         for ep in range(episodes):
@@ -827,5 +828,6 @@ def write_option_figures(
                        str(run_dir / "option_map.png"), title)  # fmt: skip
             written["map"] = str(run_dir / "option_map.png")
     finally:
+        agent.bind_env(prev_env)
         env.close()
     return written
