@@ -179,6 +179,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "eval_episodes": 5,
         "checkpoint_every": 10_000,
         "log_every": 1000,
+        "threads": 1,  # small MLPs: a second intra-op thread only adds overhead
     },
     # The earlier demo on the pixel corridor (`ssoc demo --preset demo-pixels`): the paper's networks with K = 4
     # and small budgets, so that three options finish in minutes; it shows the machinery, not a trained driver.
