@@ -59,11 +59,13 @@ def _set_rule(agent: Any, cfg: Any, deterministic: bool, selection: str) -> Any:
     return new
 
 
-def prefix_rows(agent: Any, cfg: Any, episodes: int, selection: str) -> list[dict[str, Any]]:
+def prefix_rows(
+    agent: Any, cfg: Any, episodes: int, selection: str, rules: tuple[bool, ...] = (True, False)
+) -> list[dict[str, Any]]:
     options = list(agent.options)
     rows = []
     try:
-        for deterministic in (True, False):
+        for deterministic in rules:
             c = _set_rule(agent, cfg, deterministic, selection)
             for j in range(1, len(options) + 1):
                 agent.options = options[:j]
@@ -163,6 +165,13 @@ def main() -> None:
     ap.add_argument("--beta-states", type=int, default=0, help="held-out states for the oracle comparison (0: skip)")
     ap.add_argument("--selection", choices=["config", "bottom_up", "top_down", "oracle"], default="config")
     ap.add_argument("--json", type=Path, help="also write every number to this JSON file")
+    ap.add_argument(
+        "--actions",
+        choices=["both", "mean", "sampled"],
+        default="both",
+        help="action rules to evaluate the prefixes with (oracle selection with sampled actions averages "
+        "continuations at every level and is slow)",
+    )
     args = ap.parse_args()
     out = []
     for run in run_dirs(args.paths):
@@ -175,7 +184,8 @@ def main() -> None:
         if sel == "config":
             sel = f"config ({cfg.ssoc_selection}, oracle {cfg.ssoc_oracle})"
         entry: dict[str, Any] = {"run": str(run), "selection": sel, "episodes": episodes}
-        entry["prefixes"] = prefix_rows(agent, cfg, episodes, args.selection)
+        rules = {"both": (True, False), "mean": (True,), "sampled": (False,)}[args.actions]
+        entry["prefixes"] = prefix_rows(agent, cfg, episodes, args.selection, rules)
         print(f"\n{run}  selection: {sel}  ({episodes} evaluation episodes)")
         print("| actions | options | eval length | success | share of steps per option |")
         print("|---|---:|---|---:|---|")
