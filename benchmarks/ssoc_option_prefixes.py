@@ -165,6 +165,7 @@ def main() -> None:
     ap.add_argument("--beta-states", type=int, default=0, help="held-out states for the oracle comparison (0: skip)")
     ap.add_argument("--selection", choices=["config", "bottom_up", "top_down", "oracle"], default="config")
     ap.add_argument("--json", type=Path, help="also write every number to this JSON file")
+    ap.add_argument("--threshold", type=float, help="evaluate with this beta_threshold instead of the run's")
     ap.add_argument(
         "--actions",
         choices=["both", "mean", "sampled"],
@@ -177,6 +178,9 @@ def main() -> None:
     for run in run_dirs(args.paths):
         cfg, agent, env = load_agent(run)
         env.close()
+        if args.threshold is not None:
+            cfg = dataclasses.replace(cfg, beta_threshold=args.threshold)
+            agent.cfg = cfg
         if cfg.algo != "ssoc":
             raise SystemExit(f"{run} is not an SSOC run ({cfg.algo})")
         episodes = args.episodes or max(cfg.eval_episodes, 1)
@@ -184,6 +188,7 @@ def main() -> None:
         if sel == "config":
             sel = f"config ({cfg.ssoc_selection}, oracle {cfg.ssoc_oracle})"
         entry: dict[str, Any] = {"run": str(run), "selection": sel, "episodes": episodes}
+        entry["beta_threshold"] = cfg.beta_threshold
         rules = {"both": (True, False), "mean": (True,), "sampled": (False,)}[args.actions]
         entry["prefixes"] = prefix_rows(agent, cfg, episodes, args.selection, rules)
         print(f"\n{run}  selection: {sel}  ({episodes} evaluation episodes)")
