@@ -366,3 +366,17 @@ def test_frozen_options_follow_the_runs_action_rule(deterministic):
     agent.begin_episode(training=False)
     agent.act(np.array([0.0, 1.0], np.float32), explore=False)
     assert asked and set(asked) == {deterministic}
+
+
+def test_option_figures_of_random_mazes_use_one_maze():
+    from ssoc.agents.ssoc import FIGURE_LAYOUT_SEED, figure_env_kwargs
+
+    cfg = tiny_config(algo="ssoc", env="ssoc/CorridorRays-v0", env_kwargs={"layout": "random"})
+    kwargs = figure_env_kwargs(cfg)
+    assert kwargs == {"layout": "random", "layout_seeds": [FIGURE_LAYOUT_SEED]} and cfg.env_kwargs == {
+        "layout": "random"
+    }
+    env = make_env(cfg.env, 0, kwargs)
+    assert {(env.reset(seed=s)[0] is not None) and env.unwrapped.layout_seed for s in range(4)} == {FIGURE_LAYOUT_SEED}
+    fixed = tiny_config(algo="ssoc", env="ssoc/CorridorRays-v0")
+    assert figure_env_kwargs(fixed) == {}

@@ -778,6 +778,15 @@ class SSOCAgent:
 FIGURE_LAYOUT_SEED = 1_000_003  # the maze of the option figures of runs on random mazes
 
 
+def figure_env_kwargs(cfg: RunConfig) -> dict[str, Any]:
+    """The run's env kwargs, except that a run on random mazes gets one maze for every figure episode, so that the
+    option map draws each episode on the maze it drove."""
+    kwargs = dict(cfg.env_kwargs)
+    if kwargs.get("layout") == "random" and "layout_seeds" not in kwargs:
+        kwargs["layout_seeds"] = [FIGURE_LAYOUT_SEED]
+    return kwargs
+
+
 def write_option_figures(
     agent: SSOCAgent, cfg: RunConfig, run_dir: str | Path, episodes: int = 8, video_steps: int = 300
 ) -> dict[str, str]:
@@ -797,11 +806,7 @@ def write_option_figures(
     run_dir = Path(run_dir)
     written = {"options": str(run_dir / "options.json")}
     write_json_atomic(run_dir / "options.json", agent.history)
-    env_kwargs = dict(cfg.env_kwargs)
-    if env_kwargs.get("layout") == "random" and "layout_seeds" not in env_kwargs:
-        # one maze for every figure episode, so that the option map shows them on the maze they drove
-        env_kwargs["layout_seeds"] = [FIGURE_LAYOUT_SEED]
-    env = make_env(cfg.env, cfg.frame_stack, env_kwargs, render_mode="rgb_array")
+    env = make_env(cfg.env, cfg.frame_stack, figure_env_kwargs(cfg), render_mode="rgb_array")
     prev_env = agent.bind_env(env)  # oracle selection reads this env's state
     try:
         positions, options, frames = [], [], []
