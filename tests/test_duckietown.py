@@ -63,9 +63,8 @@ def test_spaces_and_observation(lane_env):
     assert np.array_equal(obs, rgb_to_gray(env.render()[30:]))
 
 
-@needs_sim
-def test_action_mapping(lane_env, monkeypatch):
-    env = lane_env.unwrapped
+def spy_sim_steps(env, monkeypatch) -> list:  # noqa: ANN001
+    """Record every action the Duckietown env passes to its simulator (the returned list fills as it steps)."""
     sent = []
     real_step = env.sim.step
 
@@ -74,6 +73,13 @@ def test_action_mapping(lane_env, monkeypatch):
         return real_step(action)
 
     monkeypatch.setattr(env.sim, "step", spy)
+    return sent
+
+
+@needs_sim
+def test_action_mapping(lane_env, monkeypatch):
+    env = lane_env.unwrapped
+    sent = spy_sim_steps(env, monkeypatch)
     env.reset(seed=1)
     for a in (0.3, -1.0, 1.0, 2.5, -7.0):
         env.step(np.array([a], np.float32))
@@ -294,14 +300,7 @@ def test_non_finite_actions_are_refused_before_the_simulator_sees_them():
 @needs_sim
 def test_non_finite_action_never_reaches_the_simulator(lane_env, monkeypatch):
     env = lane_env.unwrapped
-    sent = []
-    real_step = env.sim.step
-
-    def spy(action):
-        sent.append(np.array(action, dtype=float))
-        return real_step(action)
-
-    monkeypatch.setattr(env.sim, "step", spy)
+    sent = spy_sim_steps(env, monkeypatch)
     lane_env.reset(seed=0)
     with pytest.raises(ValueError, match="action must be finite"):
         lane_env.step(np.array([np.nan], np.float32))
