@@ -23,6 +23,20 @@ def tiny(action_space, n=2, lr=3e-4, **kw) -> SOCLearner:
     return SOCLearner(OBS, action_space, n, cfg, **kw)
 
 
+def hand_batch(option: torch.Tensor, **extra: torch.Tensor) -> dict:
+    """The 4-transition batch of the by-hand update tests (3-d vector observations, options ``option``)."""
+    return {
+        "obs": {"obs": torch.randn(4, 3)},
+        "next_obs": {"obs": torch.randn(4, 3)},
+        "action": torch.tensor([[0.5], [-1.0], [0.0], [1.5]]),
+        "reward": torch.tensor([0.5, -1.0, 0.0, 0.2]),
+        "terminated": torch.tensor([0.0, 1.0, 0.0, 0.0]),
+        "weights": torch.ones(4),
+        "extras": {OPTION_KEY: option.float()},
+        **extra,
+    }
+
+
 def sampled(action_space, n=2, **kw) -> SOCLearner:
     """The estimator of runs made before issue 18: one sampled action per option, target critics."""
     return tiny(action_space, n, option_value="sampled", **kw)
@@ -85,16 +99,7 @@ def test_sampled_update_regresses_on_the_arrival_target_and_moves_beta_by_the_ad
     monkeypatch.setattr(learner, "option_values", option_values)
     monkeypatch.setattr(learner, "termination_probs", lambda s: torch.sigmoid(beta_logits))
     option = torch.tensor([0, 1, 1, 0])
-    batch = {
-        "obs": {"obs": torch.randn(4, 3)},
-        "next_obs": {"obs": torch.randn(4, 3)},
-        "action": torch.tensor([[0.5], [-1.0], [0.0], [1.5]]),
-        "reward": torch.tensor([0.5, -1.0, 0.0, 0.2]),
-        "terminated": torch.tensor([0.0, 1.0, 0.0, 0.0]),
-        "truncated": torch.tensor([0.0, 0.0, 1.0, 0.0]),  # bootstraps all the same
-        "weights": torch.ones(4),
-        "extras": {OPTION_KEY: option.float()},
-    }
+    batch = hand_batch(option, truncated=torch.tensor([0.0, 0.0, 1.0, 0.0]))  # truncation bootstraps all the same
     with torch.no_grad():
         s = learner.encoder(batch["obs"])
         q1, q2 = learner.critic(s, learner.to_unit_action(batch["action"]), learner.onehot(option))
@@ -198,15 +203,7 @@ def test_learned_update_by_hand(monkeypatch):
     monkeypatch.setattr(learner, "option_values", option_values)
     monkeypatch.setattr(learner, "termination_probs", lambda s: torch.sigmoid(beta_logits))
     option = torch.tensor([0, 1, 1, 0])
-    batch = {
-        "obs": {"obs": torch.randn(4, 3)},
-        "next_obs": {"obs": torch.randn(4, 3)},
-        "action": torch.tensor([[0.5], [-1.0], [0.0], [1.5]]),
-        "reward": torch.tensor([0.5, -1.0, 0.0, 0.2]),
-        "terminated": torch.tensor([0.0, 1.0, 0.0, 0.0]),
-        "weights": torch.ones(4),
-        "extras": {OPTION_KEY: option.float()},
-    }
+    batch = hand_batch(option)
     with torch.no_grad():
         s = learner.encoder(batch["obs"])
         q1, q2 = learner.critic(s, learner.to_unit_action(batch["action"]), learner.onehot(option))
