@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import platform
 import time
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -20,11 +21,19 @@ import ssoc  # noqa: F401  (registers the ids)
 from ssoc.envs import CORRIDOR_IDS
 
 
-def bench_steps(env_id: str, seconds: float, seed: int = 0, **kwargs) -> dict[str, float]:
-    """Random-action steps/s through ``gymnasium.make`` (all default wrappers), resets included."""
+def bench_steps(
+    env_id: str,
+    seconds: float,
+    seed: int = 0,
+    bare: bool = False,
+    check: Callable[[gym.Env], None] | None = None,
+    **kwargs,
+) -> dict[str, float]:
+    """Random-action steps/s (uniform in [-1, 1]), resets included: through ``gymnasium.make`` (all default
+    wrappers), or on ``env.unwrapped`` with ``bare``. ``check(env)`` runs on the env before it is closed."""
     env = gym.make(env_id, **kwargs)
-    env.reset(seed=seed)
-    env.action_space.seed(seed)
+    target = env.unwrapped if bare else env
+    target.reset(seed=seed)
     rng = np.random.default_rng(seed)
     actions = rng.uniform(-1, 1, (4096, 1)).astype(np.float32)
     steps = episodes = 0
@@ -32,14 +41,16 @@ def bench_steps(env_id: str, seconds: float, seed: int = 0, **kwargs) -> dict[st
     deadline = t0 + seconds
     while True:
         for a in actions:
-            _, _, term, trunc, _ = env.step(a)
+            _, _, term, trunc, _ = target.step(a)
             steps += 1
             if term or trunc:
                 episodes += 1
-                env.reset()
+                target.reset()
         if time.perf_counter() >= deadline:
             break
     dt = time.perf_counter() - t0
+    if check is not None:
+        check(env)
     env.close()
     return {"steps_per_s": steps / dt, "episode_len": steps / max(1, episodes)}
 

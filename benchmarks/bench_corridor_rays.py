@@ -20,32 +20,14 @@ import gymnasium as gym
 import numpy as np
 
 import ssoc  # noqa: F401  (registers the ids)
+
+# the sibling script (benchmarks/ is on sys.path)
+from bench_corridor import bench_steps
 from ssoc.envs import CORRIDOR_RAYS_IDS
 
 
-def bench_steps(env_id: str, seconds: float, seed: int = 0, bare: bool = False, **kwargs) -> dict[str, float]:
-    """Random-action steps/s (uniform in [-1, 1]), resets included; ``bare`` steps ``env.unwrapped``."""
-    env = gym.make(env_id, **kwargs)
-    target = env.unwrapped if bare else env
-    target.reset(seed=seed)
-    rng = np.random.default_rng(seed)
-    actions = rng.uniform(-1, 1, (4096, 1)).astype(np.float32)
-    steps = episodes = 0
-    t0 = time.perf_counter()
-    deadline = t0 + seconds
-    while True:
-        for a in actions:
-            _, _, term, trunc, _ = target.step(a)
-            steps += 1
-            if term or trunc:
-                episodes += 1
-                target.reset()
-        if time.perf_counter() >= deadline:
-            break
-    dt = time.perf_counter() - t0
+def never_rendered(env: gym.Env) -> None:
     assert env.unwrapped._renderer is None  # noqa: SLF001 - rays mode never renders
-    env.close()
-    return {"steps_per_s": steps / dt, "episode_len": steps / max(1, episodes)}
 
 
 def bench_cast(seconds: float) -> float:
@@ -74,8 +56,8 @@ def main(argv: list[str] | None = None) -> None:
     print("| env | steps/s (gym.make) | steps/s (bare env) | mean episode length |")
     print("|---|---:|---:|---:|")
     for env_id in CORRIDOR_RAYS_IDS:
-        wrapped = bench_steps(env_id, args.seconds)
-        bare = bench_steps(env_id, args.seconds, bare=True)
+        wrapped = bench_steps(env_id, args.seconds, check=never_rendered)
+        bare = bench_steps(env_id, args.seconds, bare=True, check=never_rendered)
         rates = f"{wrapped['steps_per_s']:,.0f} | {bare['steps_per_s']:,.0f}"
         print(f"| `{env_id}` | {rates} | {wrapped['episode_len']:.1f} |")
     print()
