@@ -135,8 +135,6 @@ class TerminationOracle:
             self.env.close()
             raise OracleError(f"the termination oracle needs the corridor family (get_state/set_state), not {env_id}")
         self.env.reset(seed=0)
-        self.queries = 0
-        self.steps = 0
 
     @classmethod
     def from_config(cls, cfg: RunConfig) -> TerminationOracle:
@@ -164,7 +162,6 @@ class TerminationOracle:
         the continuations then stop after :meth:`decision_horizon` steps, which decides it exactly (the value
         returned is then 0 where the failure lies beyond that horizon)."""
         snap = snapshot(source)
-        self.queries += 1
         total = 0.0
         g = self.gamma_beta
         horizon = self.horizon
@@ -177,7 +174,6 @@ class TerminationOracle:
             a, j = action, 0
             while True:
                 obs, _, terminated, truncated, info = self.env.step(a)
-                self.steps += 1
                 if terminated:
                     if not info.get("success", False):
                         total += g**j

@@ -299,9 +299,9 @@ class SSOCAgent:
         bound env by default): see :class:`ssoc.oracle.TerminationOracle`."""
         from ssoc.oracle import TerminationOracle
 
-        if getattr(self, "_oracle", None) is None:
+        if self._oracle is None:
             self._oracle = TerminationOracle.from_config(self.cfg)
-        env = env if env is not None else getattr(self, "_bound_env", None)
+        env = env if env is not None else self._bound_env
         if env is None:
             raise RuntimeError("oracle selection needs the environment: call agent.bind_env(env) first")
         return self._oracle.value(self, env, n, action, threshold=threshold)
@@ -329,7 +329,7 @@ class SSOCAgent:
         opts = self.options[: (self.k if n is None else n)]
         if not opts:
             raise ValueError("no options to choose from")
-        prev = getattr(self, "_bound_env", None)
+        prev = self._bound_env
         if env is not None:
             self._bound_env = env
         try:
