@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any, Protocol
 
 import numpy as np
+import torch
 
 from ssoc.replay import ReplayBuffer
 
@@ -44,3 +45,21 @@ class Agent(Protocol):
 
     def buffers(self) -> dict[str, ReplayBuffer]:
         """Replay buffers to checkpoint for an exact resume."""
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        """Every optimizer the agent holds (SSOC: every option's), by name; all made with ``lr``."""
+
+
+def set_learning_rate(agent: Agent, lr: float) -> int:
+    """Give every param group of every optimizer of ``agent`` the step size ``lr``; returns how many groups.
+
+    A loaded optimizer state dict brings the learning rate it was saved with: the trainer calls this after
+    loading a checkpoint, so that a run resumed with another ``lr`` (``ssoc train --resume RUN --set lr=...``)
+    steps with it, its Adam moments kept. Setting the value a group already holds changes nothing, so a resume
+    with the same ``lr`` stays bit-identical."""
+    groups = 0
+    for opt in agent.optimizers().values():
+        for group in opt.param_groups:
+            group["lr"] = lr
+            groups += 1
+    return groups

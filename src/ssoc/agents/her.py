@@ -43,6 +43,7 @@ from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
+import torch
 
 from ssoc.agents.sac import SACLearner, batch_to_tensors
 from ssoc.config import RunConfig
@@ -256,6 +257,9 @@ class HERAgent:
 
     def buffers(self) -> dict[str, ReplayBuffer]:
         return {"replay": self.buffer}
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return self.learner.optimizers()
 
 
 __all__ = ["GOAL_KEYS", "GoalSpec", "HERAgent", "Step", "goal_spec_from_config", "relabel_episode"]

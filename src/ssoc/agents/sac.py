@@ -400,6 +400,9 @@ class SACAgent:
     def buffers(self) -> dict[str, ReplayBuffer]:
         return {"replay": self.buffer}
 
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return self.learner.optimizers()
+
 
 def _rng_state(rng: np.random.Generator) -> str:
     return json.dumps(rng.bit_generator.state)

@@ -607,5 +607,8 @@ class SOCAgent:
     def buffers(self) -> dict[str, ReplayBuffer]:
         return {"replay": self.buffer}
 
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        return self.learner.optimizers()
+
 
 __all__ = ["SOCAgent", "SOCLearner", "arrival_value", "termination_loss", "OPTION_KEY"]

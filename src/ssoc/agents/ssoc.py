@@ -362,6 +362,7 @@ class SSOCAgent:
     # ------------------------------------------------------------------ acting (protocol)
     def _reset_episode_state(self, training: bool) -> None:
         self._cached: Decision | None = None
+        self._pending: list | None = None  # a hand-over transition waiting for its check (handover_check)
         self._active: int | None = None
         self._run_len = 0
         self._last: dict[str, Any] = {}
@@ -465,6 +466,11 @@ class SSOCAgent:
                 self._cached = nxt
         handover = bool(d.new_acts and self.k > 1 and nxt is not None and not nxt.new_acts)
         metrics: dict[str, float] = {}
+        if self._pending is not None:
+            # a verified hand-over waits (handover_check): resolve it by what the frozen options did since
+            paid = self._resolve_pending(returned=d.new_acts, failed=failed, ended=terminated or truncated)
+            if paid is not None:
+                metrics["handover_paid"] = float(paid)
         r_opt = 1.0 if (handover and cfg.inter_option_reward) else float(reward)
         done_opt = float(terminated or (handover and cfg.handover_terminal))
         next_a = np.zeros(self._act_dim, np.float32) if nxt is None else self._action_vec(nxt.action)
@@ -476,7 +482,14 @@ class SSOCAgent:
         if self.beta_buffer is not None:
             self.beta_buffer.add(obs, action, reward, next_obs, terminated, truncated, extras)
         if d.new_acts:
-            self.buffer.add(obs, action, reward, next_obs, terminated, truncated, extras)
+            if handover and cfg.handover_check > 0:
+                # its reward and end are known only after handover_check steps of the frozen options
+                self._pending = [(obs, action, reward, next_obs, terminated, truncated, extras), 0]
+                if truncated:  # cut off right after the hand-over: not a failure, as a truncated rollout
+                    paid = self._resolve_pending(returned=False, failed=False, ended=True)
+                    metrics["handover_paid"] = float(bool(paid))
+            else:
+                self.buffer.add(obs, action, reward, next_obs, terminated, truncated, extras)
             ready = len(self.buffer) >= cfg.batch_size and (
                 self.beta_buffer is None or len(self.beta_buffer) >= cfg.batch_size
             )
@@ -499,6 +512,29 @@ class SSOCAgent:
                 if isinstance(last.get(key), float | int):
                     metrics[key] = float(last[key])
         return metrics
+
+    def _resolve_pending(self, *, returned: bool, failed: bool, ended: bool) -> bool | None:
+        """The new option's last hand-over (``handover_check`` > 0), one frozen step later: paid as the paper's
+        +1 hand-over once the frozen options have kept control for ``handover_check`` steps without failing (or
+        the episode ended in success or by its time limit meanwhile); stored as a failure (terminal, the
+        environment's reward) if the episode failed under them first; stored as an ordinary step (the
+        environment's reward, no end) if control came back to the new option first. Returns whether the +1 was
+        paid, or None while it is still undecided."""
+        (obs, action, reward, next_obs, terminated, truncated, extras), age = self._pending
+        age += 1 - int(returned)  # frozen steps since the hand-over
+        if not (returned or ended or age >= self.cfg.handover_check):
+            self._pending[1] = age
+            return None
+        paid = not returned and not failed
+        ex = dict(extras)
+        if paid:
+            ex["r_option"] = 1.0 if self.cfg.inter_option_reward else float(reward)
+            ex["done_option"] = float(self.cfg.handover_terminal)
+        else:
+            ex["r_option"], ex["done_option"] = float(reward), float(failed)
+        self.buffer.add(obs, action, reward, next_obs, terminated, truncated, ex)
+        self._pending = None
+        return paid
 
     @property
     def _act_dim(self) -> int:
@@ -767,6 +803,14 @@ class SSOCAgent:
         out = {"replay": self.buffer}
         if self.beta_buffer is not None:
             out["beta_replay"] = self.beta_buffer
+        return out
+
+    def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        """Every option's SAC optimizers and beta optimizer (frozen options' too: they never step again)."""
+        out: dict[str, torch.optim.Optimizer] = {}
+        for i, o in enumerate(self.options, start=1):
+            out.update({f"option{i}.{name}": opt for name, opt in o.learner.optimizers().items()})
+            out[f"option{i}.beta_opt"] = o.beta_opt
         return out
 
     def close(self) -> None:
