@@ -67,6 +67,7 @@ def test_train_eval_roundtrip_and_bad_checkpoint(tmp_path, capsys):
     info = json.loads((out / "config.json").read_text())
     assert info["config"]["steps"] == 80  # config.json follows the new budget
     assert [(r["step"], r["steps"]) for r in info["resumes"]] == [(60, 80)]
+    assert info["resumes"][0]["changed"] == {"steps": {"from": 60, "to": 80}}
     assert json.loads((out / "summary.json").read_text())["steps"] == 80
     (out / "checkpoint.pt").write_bytes(b"\x00truncated")
     capsys.readouterr()
@@ -159,6 +160,8 @@ def test_presets_fields_lists_the_allowed_values(capsys):
     assert "[0, 1]" in lines["gamma"] and "integer >= 1" in lines["batch_size"] and "> 0" in lines["lr"]
     assert "(0, 1]" in lines["alpha_min"] and "(ssoc only)" in lines["alpha_min"]
     assert "none or integer >= 1" in lines["buffer_tail"] and "off | select" in lines["ssoc_oracle"]
+    assert lines["lr"].endswith("[resume]") and lines["bce_steps"].endswith("(ssoc only)  [resume]")
+    assert "[resume]" not in lines["gamma"] and "[resume]" not in lines["hidden"]
 
 
 def test_setting_another_algorithms_field_warns(tmp_path, capsys):
@@ -194,28 +197,93 @@ def test_diverging_run_stops_with_exit_3_and_writes_no_checkpoint(tmp_path, caps
     assert any((out / "tb").iterdir())
 
 
-def test_divergence_on_resume_keeps_the_last_good_checkpoint(tmp_path, capsys, monkeypatch):
-    from ssoc.agents.sac import SACLearner
-
+def test_divergence_on_resume_keeps_the_last_good_checkpoint(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["train", "--preset", "pendulum", "--steps", "60", "--out", str(out), *TINY]) == 0
     good = (out / "checkpoint.pt").read_bytes()
-    load = SACLearner.load_optim_state_dict
-
-    def with_huge_lr(self, sd):  # the resumed run continues with lr 1e6 (the checkpoint holds the lr)
-        load(self, sd)
-        for opt in self.optimizers().values():
-            for group in opt.param_groups:
-                group["lr"] = 1e6
-
-    monkeypatch.setattr(SACLearner, "load_optim_state_dict", with_huge_lr)
-    capsys.readouterr()
-    assert main(["train", "--resume", str(out), "--steps", "200", "--no-progress"]) == 3
+    capsys.readouterr()  # the resumed run continues with lr 1e6: the first update overflows
+    assert main(["train", "--resume", str(out), "--steps", "200", "--set", "lr=1e6", "--no-progress"]) == 3
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and re.fullmatch(
         r"ssoc train: error: non-finite .* at step 6\d \(last good checkpoint: step 60\)", err[0]
     ), err
     assert (out / "checkpoint.pt").read_bytes() == good
-    monkeypatch.undo()  # the setting fixed: --resume continues from the good checkpoint
-    assert main(["train", "--resume", str(out), "--steps", "100", "--no-progress"]) == 0
+    # the setting fixed: --resume continues from the good checkpoint
+    assert main(["train", "--resume", str(out), "--steps", "100", "--set", "lr=1e-3", "--no-progress"]) == 0
     assert json.loads((out / "summary.json").read_text())["steps"] == 100 and _checkpoint_step(out) == 100
+    resumes = json.loads((out / "config.json").read_text())["resumes"]
+    assert [(r["step"], r["changed"]["lr"]) for r in resumes] == [
+        (60, {"from": 1e-3, "to": 1e6}),  # the pendulum preset's lr
+        (60, {"from": 1e6, "to": 1e-3}),
+    ]
+
+
+def _files(run_dir):
+    return {str(p.relative_to(run_dir)): p.read_bytes() for p in sorted(run_dir.rglob("*")) if p.is_file()}
+
+
+def test_diverged_run_resumes_with_a_fixed_lr_from_its_last_good_checkpoint(tmp_path, capsys):
+    """The issue's case: `--set lr=1000` diverges (exit 3), the last good checkpoint stays, and `--resume RUN
+    --set lr=1e-3` goes on from it to a finished run with finite results."""
+    from ssoc.checkpoint import load_checkpoint
+
+    out = tmp_path / "run"
+    # no update before step 201, so the checkpoint at the end of the first episode (step 200) is good
+    args = ["train", "--preset", "pendulum", *TINY, "--set", "lr=1000", "--set", "learning_starts=201",
+            "--set", "checkpoint_every=200", "--set", "log_every=5", "--steps", "600", "--out", str(out)]  # fmt: skip
+    assert main(args) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.fullmatch(
+        r"ssoc train: error: non-finite \S+ \((nan|-?inf)\) at step (\d+) \(last good checkpoint: step 200\)", err[0]
+    ), err
+    good = load_checkpoint(out / "checkpoint.pt")
+    assert good["step"] == 200 and good["agent"]["optim"]["critic_opt"]["param_groups"][0]["lr"] == 1000
+    assert not (out / "summary.json").exists()
+
+    assert main(["train", "--resume", str(out), "--set", "lr=1e-3", "--no-progress"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out.splitlines()[0])["steps"] == 600 and "final eval" in captured.out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == 600 and math.isfinite(summary["final_eval"]["return_mean"])
+    ck = load_checkpoint(out / "checkpoint.pt")
+    assert ck["step"] == 600
+    for name in ("critic_opt", "actor_opt", "alpha_opt"):
+        assert [g["lr"] for g in ck["agent"]["optim"][name]["param_groups"]] == [1e-3], name
+        assert ck["agent"]["optim"][name]["state"]  # the Adam moments trained on after the resume
+    rows = list(csv.DictReader((out / "scalars.csv").open()))
+    assert max(int(r["step"]) for r in rows) == 600 and all(math.isfinite(float(r["value"])) for r in rows)
+    info = json.loads((out / "config.json").read_text())
+    assert info["config"]["lr"] == 1e-3  # config.json says what the run goes on with
+    assert [(r["step"], r["changed"]) for r in info["resumes"]] == [(200, {"lr": {"from": 1000.0, "to": 1e-3}})]
+
+
+def test_resume_refuses_bad_or_unresumable_settings_and_leaves_the_run_alone(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--preset", "pendulum", "--steps", "30", "--out", str(out), *TINY]) == 0
+    before = _files(out)
+    cases = [
+        (["--set", "gamma=0.9"], "a resumed run cannot change gamma; only bce_steps, checkpoint_every, device"),
+        (["--set", "hidden=[16]"], "cannot change hidden;"),  # refused by field, even at the run's own value
+        (["--set", "lr=1e-3", "--set", "batch_size=4"], "cannot change batch_size;"),
+        (["--set", "no_such_field=1"], "unknown config field(s): no_such_field"),
+        (["--set", "lr=-1"], "bad value for lr: -1.0 (allowed: > 0)"),
+        (["--set", "lr=fast"], "bad value for lr: 'fast'"),
+        (["--set", "eval_every=10", "--set", "eval_episodes=0"], "eval_every 10 needs eval_episodes >= 1"),
+        (["--seed", "1"], "--env, --algo, --preset and --seed cannot change"),
+    ]
+    for args, message in cases:
+        capsys.readouterr()
+        assert main(["train", "--resume", str(out), *args, "--no-progress"]) == 2, args
+        captured = capsys.readouterr()
+        err = captured.err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("ssoc train: error: ") and message in err[0], err
+        assert captured.out == ""
+        assert _files(out) == before, args
+    from ssoc.config import RESUMABLE_FIELDS
+
+    capsys.readouterr()
+    assert main(["train", "--resume", str(out), "--set", "tau=0.01", "--no-progress"]) == 2
+    allowed = capsys.readouterr().err.split("; only ")[1].split(" may change")[0].split(", ")
+    assert allowed == sorted(RESUMABLE_FIELDS)  # the message names every allowed field
+    assert {"lr", "steps", "threads", "device", "eval_every", "eval_episodes", "checkpoint_every", "log_every",
+            "video_fps"} <= set(allowed)  # fmt: skip

@@ -2,9 +2,11 @@ import pytest
 
 from ssoc.config import (
     FIELD_RULES,
+    RESUMABLE_FIELDS,
     ConfigError,
     RunConfig,
     apply_overrides,
+    apply_resume_overrides,
     field_names,
     parse_set_args,
     unread_fields,
@@ -35,6 +37,16 @@ def test_every_field_has_a_rule_and_every_default_and_preset_passes_it():
     validate_config(RunConfig())
     for name in PRESETS:
         build_config(name)
+
+
+def test_resume_overrides_take_only_resumable_fields_and_validate_them():
+    assert set(RESUMABLE_FIELDS) <= set(FIELD_RULES) and all(RESUMABLE_FIELDS.values())  # each with its reason
+    cfg = apply_resume_overrides(RunConfig(), {"lr": "1e-4", "gradient_steps": "2", "bce_steps": 7})
+    assert (cfg.lr, cfg.gradient_steps, cfg.bce_steps) == (1e-4, 2, 7)
+    for bad, message in [({"gamma": 0.9}, "cannot change gamma"), ({"eval_deterministic": False}, "cannot change"),
+                         ({"lr": 0}, "bad value for lr: 0.0"), ({"nope": 1}, "unknown config field")]:  # fmt: skip
+        with pytest.raises(ConfigError, match=message):
+            apply_resume_overrides(RunConfig(), bad)
 
 
 @pytest.mark.parametrize(

@@ -266,3 +266,65 @@ def test_guard_helpers():
     tree = {"a": torch.ones(2), "b": [torch.zeros(1, dtype=torch.long), {"c": torch.tensor([1.0, float("-inf")])}]}
     assert first_nonfinite_tensor(tree) == "b.1.c"
     assert first_nonfinite_tensor({"a": torch.ones(2), "s": "text", "n": 3}) is None
+
+
+# ------------------------------------------------------------------ resume with another setting (issue 19)
+def _resumable_kw(algo: str) -> dict:
+    import test_her  # noqa: F401 - registers ssoc-test/GoalLine-v0
+
+    if algo == "sac-her":
+        return {"env": "ssoc-test/GoalLine-v0"}
+    if algo == "ssoc":  # option 1 ends by its step budget after the resume, option 2 is made then
+        return {"max_options": 2, "option_max_steps": 150, "bce_rollout_transitions": 40, "bce_steps": 5}
+    return {"max_options": 2} if algo == "soc" else {}
+
+
+@pytest.mark.parametrize("algo", ["sac", "soc", "ssoc", "sac-her"])
+def test_resume_with_a_new_lr_gives_it_to_every_optimizer(tmp_path, algo):
+    from dataclasses import replace
+
+    cfg = tiny_config(algo=algo, steps=100, **_resumable_kw(algo))
+    t = Trainer(cfg, tmp_path / "run", progress=False)
+    t.train()
+    t.close()
+    assert cfg.lr == 3e-4
+    resumed = Trainer(replace(cfg, steps=250, lr=1e-3), tmp_path / "run", resume=True, progress=False)
+    opts = _optimizers(resumed.agent)  # found by walking the agent, not by its optimizers()
+    assert opts and {id(o) for o in opts} == {id(o) for o in resumed.agent.optimizers().values()}
+    assert all(g["lr"] == 1e-3 for o in opts for g in o.param_groups)
+    assert any(o.state for o in opts)  # the checkpoint's Adam moments were loaded, not replaced
+    changed = json.loads((tmp_path / "run" / "config.json").read_text())["resumes"][-1]["changed"]
+    assert changed == {"steps": {"from": 100, "to": 250}, "lr": {"from": 3e-4, "to": 1e-3}}
+    resumed.train()
+    resumed.close()
+    if algo == "ssoc":
+        assert resumed.agent.k == 2 and not resumed.agent.finished  # option 2, made after the resume, trains
+    assert all(g["lr"] == 1e-3 for o in _optimizers(resumed.agent) for g in o.param_groups)
+    ck = load_checkpoint(tmp_path / "run" / "checkpoint.pt")
+    saved = [g["lr"] for g in _saved_param_groups(ck["agent"])]
+    assert saved and set(saved) == {1e-3}
+
+
+def _saved_param_groups(tree) -> list[dict]:  # noqa: ANN001
+    """Every optimizer param group in a saved agent state (dicts holding ``param_groups``)."""
+    if isinstance(tree, dict):
+        found = list(tree.get("param_groups", []))
+        return found + [g for k, v in tree.items() if k != "param_groups" for g in _saved_param_groups(v)]
+    if isinstance(tree, list):
+        return [g for v in tree for g in _saved_param_groups(v)]
+    return []
+
+
+def test_trainer_refuses_to_resume_with_another_fixed_setting(tmp_path):
+    from dataclasses import replace
+
+    from ssoc.config import ConfigError
+
+    cfg = tiny_config(steps=60)
+    t = Trainer(cfg, tmp_path / "run", progress=False)
+    t.train()
+    t.close()
+    before = {p: p.read_bytes() for p in sorted((tmp_path / "run").rglob("*")) if p.is_file()}
+    with pytest.raises(ConfigError, match=r"a resumed run cannot change gamma, hidden; only bce_steps, "):
+        Trainer(replace(cfg, gamma=0.9, hidden=(32,), lr=1e-3), tmp_path / "run", resume=True, progress=False)
+    assert {p: p.read_bytes() for p in sorted((tmp_path / "run").rglob("*")) if p.is_file()} == before

@@ -15,7 +15,10 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "train",
         help="train an agent into a run directory",
-        description="Train an agent. A preset holds the paper's settings for an env; flags override it.",
+        description="Train an agent. A preset holds the paper's settings for an env; flags override it. "
+        "--resume RUN_DIR continues a run from its last checkpoint with its own config.json; there --set may change "
+        "only the fields that are safe mid-run (lr, steps, threads, device, eval/checkpoint/log schedules, ...: "
+        "`ssoc presets --fields` marks them), e.g. after a diverged run: --resume RUN_DIR --set lr=1e-4.",
     )
     p.add_argument("--env", help="environment id (see `ssoc envs`); default: the preset's")
     p.add_argument("--algo", help="ssoc | sac | sac-discrete | soc | sac-her; default: the preset's")
@@ -24,8 +27,20 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--steps", type=float, help="environment steps (e.g. 2e4)")
     p.add_argument("--device", help="cpu | cuda | cuda:N (default cpu)")
     p.add_argument("--out", type=Path, help="run directory to create (default runs/<preset>-<algo>-s<seed>)")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override any config field")
-    p.add_argument("--resume", type=Path, metavar="RUN_DIR", help="continue the run in RUN_DIR exactly")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override any config field (with --resume: only the resumable ones, see `ssoc presets --fields`)",
+    )
+    p.add_argument(
+        "--resume",
+        type=Path,
+        metavar="RUN_DIR",
+        help="continue the run in RUN_DIR from its last checkpoint (exactly, unless --set/--steps/--device change "
+        "a resumable field)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -205,19 +220,23 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from ssoc.config import apply_overrides, parse_set_args, unread_fields
+    from ssoc.config import apply_resume_overrides, parse_set_args, unread_fields
     from ssoc.presets import DEFAULT_PRESET_FOR_ENV, build_config
     from ssoc.trainer import Trainer, load_run_config
 
     # The config is built and validated (ssoc.config.FIELD_RULES) before the Trainer makes an env or a run dir.
     if args.resume is not None:
-        if args.env or args.algo or args.preset or args.set or args.seed is not None:
-            raise UserError("--resume takes the run's own config.json; only --steps and --device may change")
+        if args.env or args.algo or args.preset or args.seed is not None:
+            raise UserError(
+                "--resume takes the run's own config.json: --env, --algo, --preset and --seed cannot change "
+                "(--set changes the resumable fields, see `ssoc presets --fields`)"
+            )
         cfg = load_run_config(args.resume)
         changes: dict = {} if args.steps is None else {"steps": _steps(args.steps)}
         if args.device:
             changes["device"] = args.device
-        cfg = apply_overrides(cfg, changes)
+        changes.update(parse_set_args(args.set))
+        cfg = apply_resume_overrides(cfg, changes)  # a field outside RESUMABLE_FIELDS: ConfigError, nothing written
         trainer = Trainer(cfg, args.resume, resume=True, progress=not args.no_progress)
         out = args.resume
     else:
@@ -310,7 +329,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_presets(args: argparse.Namespace) -> int:
-    from ssoc.config import FIELD_RULES, RunConfig, field_names
+    from ssoc.config import FIELD_RULES, RESUMABLE_FIELDS, RunConfig, field_names
     from ssoc.presets import PRESETS, build_config
 
     if args.fields:
@@ -319,7 +338,9 @@ def cmd_presets(args: argparse.Namespace) -> int:
         for k in field_names():
             rule = FIELD_RULES.get(k)
             allowed = "" if rule is None else rule.text + (f"  ({', '.join(rule.algos)} only)" if rule.algos else "")
-            print(f"{k:28s} {d[k]!r:18s} {allowed}".rstrip())
+            resumable = "  [resume]" if k in RESUMABLE_FIELDS else ""
+            print(f"{k:28s} {d[k]!r:18s} {allowed}{resumable}".rstrip())
+        print("[resume]: may also change when a run is resumed: ssoc train --resume RUN_DIR --set FIELD=VALUE")
         return 0
     if args.name:
         for k, v in build_config(args.name).to_dict().items():

@@ -68,6 +68,10 @@ class RunConfig:
     option_max_steps: int = 200_000  # stop an option at this step budget even if alpha >= alpha_min
     inter_option_reward: bool = True  # the +1 of eq. (plus_one_reward); False = the paper's ablation
     handover_terminal: bool = True  # the +1 hand-over ends the new option's return (no bootstrap)
+    # Verified hand-over: the +1 is paid only if the frozen options then keep control for this many steps without
+    # failing (0: paid at once on beta~'s word, the paper). Otherwise the new option's hand-over transition is
+    # stored as what it turned out to be: a failure (terminal) or, when control came back, an ordinary step.
+    handover_check: int = 0
     beta_td_on_all_steps: bool = True  # TD batches of beta_{1..k} from every transition, not only the new option's
     # a_{t+1} in beta's TD target where the new option acts at s_{t+1}: "policy" = drawn from pi_k at update time
     # (like a SAC critic target), "stored" = the action executed then (evaluates an older pi_k)
@@ -279,6 +283,7 @@ FIELD_RULES: dict[str, Rule] = {
     "option_max_steps": _only(_int(1), *_SSOC),
     "inter_option_reward": _only(_BOOL, *_SSOC),
     "handover_terminal": _only(_BOOL, *_SSOC),
+    "handover_check": _only(_int(0), *_SSOC),
     "beta_td_on_all_steps": _only(_BOOL, *_SSOC),
     "beta_td_next_action": _only(_literal("beta_td_next_action"), *_SSOC),
     "beta_encoder": _only(_literal("beta_encoder"), *_SSOC),
@@ -313,6 +318,58 @@ FIELD_RULES: dict[str, Rule] = {
     "log_every": _int(0),  # 0: no train/ scalars
     "video_fps": _int(1),
 }
+
+
+# The fields `ssoc train --resume RUN --set FIELD=VALUE` may change, and why each is safe mid-run: none changes a
+# network shape, the replay layout or the environment, nor a value the checkpoint holds (lr aside: the trainer
+# sets it on every optimizer after loading). Every other field is refused on resume (exit 2): the checkpoint
+# would not load, or the run would go on as another experiment (gamma, tau, batch_size, learning_starts change
+# the learning problem; eval_deterministic also picks the frozen options' actions in SSOC's training). A change is
+# validated by FIELD_RULES and consistency_errors like a new run's value, and recorded in config.json's
+# ``resumes`` list.
+RESUMABLE_FIELDS: dict[str, str] = {
+    "steps": "the loop's budget (sac-her re-plans its PER beta schedule from the beta reached)",
+    "device": "the checkpoint is loaded onto the new device; no shape changes",
+    "threads": "torch's intra-op threads: speed (and the last bits of float sums)",
+    "lr": "every optimizer's step size, set after its saved moments are loaded (ssoc.agents.base.set_learning_rate)"
+    "; SSOC's later options and beta refits read it when made",
+    "gradient_steps": "updates per environment step, read at each step (sac-her re-plans its PER schedule)",
+    "bce_steps": "SSOC's refit of beta at an option's end: a fresh optimizer and fresh rollouts each time",
+    "eval_every": "the trainer's evaluation schedule",
+    "eval_episodes": "how many evaluation episodes, each with its fixed seed",
+    "checkpoint_every": "when checkpoints are written (always at episode boundaries)",
+    "log_every": "how often train/ scalars are written",
+    "video_fps": "frame rate of the videos written",
+}
+
+
+def resume_changes(stored: RunConfig, cfg: RunConfig) -> dict[str, tuple[Any, Any]]:
+    """The fields ``cfg`` changes from a run's ``stored`` config, as ``{name: (old, new)}``; a change to a field
+    outside :data:`RESUMABLE_FIELDS` raises :class:`ConfigError` (one line, naming the allowed fields)."""
+    changed = {
+        name: (getattr(stored, name), getattr(cfg, name))
+        for name in field_names()
+        if getattr(stored, name) != getattr(cfg, name)
+    }
+    _refuse_unresumable(changed)
+    return changed
+
+
+def _refuse_unresumable(names: Iterable[str]) -> None:
+    bad = sorted(n for n in names if n not in RESUMABLE_FIELDS)
+    if bad:
+        raise ConfigError(
+            f"a resumed run cannot change {', '.join(bad)}; only {', '.join(sorted(RESUMABLE_FIELDS))} may change "
+            "(a new run, with another --out, can change anything)"
+        )
+
+
+def apply_resume_overrides(cfg: RunConfig, overrides: dict[str, Any]) -> RunConfig:
+    """Like :func:`apply_overrides` for a run being resumed: the fields must be known and in
+    :data:`RESUMABLE_FIELDS` (whatever their values), and the new values pass the same validation."""
+    known = set(field_names())
+    _refuse_unresumable(k for k in overrides if k in known)  # an unknown field: apply_overrides's message
+    return apply_overrides(cfg, overrides)
 
 
 def consistency_errors(c: RunConfig) -> list[str]:

@@ -18,6 +18,10 @@ last good state, and the logs keep everything logged before the failure.
 Exact resume: checkpoints are taken only at episode boundaries, and every training episode is reset with a
 seed drawn from the trainer's own generator, so a run resumed from its last checkpoint replays the same
 episodes and reaches bit-identical parameters (on the same device) as one that was never interrupted.
+
+A resume may change the fields of :data:`ssoc.config.RESUMABLE_FIELDS` (a diverged run goes on from its last good
+checkpoint with a smaller ``lr``, say); any other change is refused before anything is written. After the
+checkpoint is loaded every optimizer gets the config's ``lr``, and config.json records each change.
 """
 
 from __future__ import annotations
@@ -38,9 +42,9 @@ import numpy as np
 import torch
 
 from ssoc.agents import make_agent
-from ssoc.agents.base import Agent
+from ssoc.agents.base import Agent, set_learning_rate
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic, write_json_atomic
-from ssoc.config import LEGACY_VALUES, ConfigError, RunConfig, field_names, validate_config
+from ssoc.config import LEGACY_VALUES, ConfigError, RunConfig, field_names, resume_changes, validate_config
 from ssoc.envs.factory import make_env
 from ssoc.errors import NonFiniteError, UserError
 from ssoc.runinfo import run_info
@@ -131,7 +135,9 @@ def _truncate_csv(path: Path, step: int) -> None:
     tmp.replace(path)
 
 
-def load_run_config(run_dir: Path) -> RunConfig:
+def load_run_config(run_dir: str | Path, *, warn: bool = True) -> RunConfig:
+    """The config in ``run_dir/config.json``, fields it predates filled in (:data:`ssoc.config.LEGACY_VALUES`,
+    else today's defaults; ``warn``: say so on stderr); an unreadable or invalid file raises :class:`UserError`."""
     path = Path(run_dir) / "config.json"
     if not path.is_file():
         raise UserError(f"{run_dir} is not a run directory (no config.json)")
@@ -147,7 +153,7 @@ def load_run_config(run_dir: Path) -> RunConfig:
         raise ConfigError(f"{path}: {e}") from e
     if stored.get("algo") != "ssoc":  # the legacy fields all concern SSOC's termination learning
         missing = [k for k in missing if k not in LEGACY_VALUES]
-    if missing:
+    if missing and warn:
         told = ", ".join(f"{k}={legacy[k]!r} (as when the run was made)" if k in legacy else k for k in missing)
         print(f"warning: {path} predates config field(s) {told}; the others take today's defaults", file=sys.stderr)
     return cfg
@@ -283,6 +289,8 @@ class Trainer:
 
     def __init__(self, cfg: RunConfig, run_dir: str | Path, *, resume: bool = False, progress: bool = True) -> None:
         self.cfg, self.run_dir, self.progress = validate_config(cfg), Path(run_dir), progress
+        # on resume, the fields changed from config.json ({name: (old, new)}); only resumable ones, checked first
+        self.changes = resume_changes(load_run_config(self.run_dir, warn=False), cfg) if resume else {}
         setup_torch(cfg)
         seed_everything(cfg.seed)
         self.env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
@@ -310,8 +318,9 @@ class Trainer:
         self.logger = RunLogger(self.run_dir, resume_step, extra)
 
     def _record_resume(self) -> None:
-        """Keep config.json true across resumes (which may change the budget or device): the config is
-        rewritten and each resume (step, steps, device, command, commit) appended to its ``resumes`` list."""
+        """Keep config.json true across resumes (which may change the resumable fields): the config is
+        rewritten and each resume appended to its ``resumes`` list: step, steps, device, the fields it
+        ``changed`` (``{name: {"from": old, "to": new}}``), command, commit, host."""
         path = self.run_dir / "config.json"
         try:
             data = json.loads(path.read_text())
@@ -319,7 +328,8 @@ class Trainer:
             return  # load_run_config already vetted it; a vanished file is not ours to recreate
         data["config"] = self.cfg.to_dict()
         info = run_info()
-        entry = {"step": self.step, "steps": self.cfg.steps, "device": self.cfg.device}
+        entry: dict[str, Any] = {"step": self.step, "steps": self.cfg.steps, "device": self.cfg.device}
+        entry["changed"] = {name: {"from": old, "to": new} for name, (old, new) in self.changes.items()}
         entry.update({key: info[key] for key in ("git_commit", "command", "host")})
         data.setdefault("resumes", []).append(entry)
         write_json_atomic(path, data)
@@ -363,6 +373,7 @@ class Trainer:
             torch.set_rng_state(ck["torch_rng"])
         except (KeyError, RuntimeError, ValueError) as e:
             raise CheckpointError(f"checkpoint {self.ckpt_path} does not match this configuration: {e}") from e
+        set_learning_rate(self.agent, self.cfg.lr)  # the saved optimizer states bring the lr they were saved with
         self.step, self.episode = int(ck["step"]), int(ck["episode"])
         self.last_eval, self.wall_time = int(ck["last_eval"]), float(ck["wall_time"])
         self.last_checkpoint = self.step
