@@ -234,6 +234,43 @@ def test_ablation_without_plus_one():
     assert set(b.extras["done_option"]) == {0.0, 1.0}  # the hand-over still ends the option's return
 
 
+def _option_columns(agent: SSOCAgent, xs: list[float], reward: float, end: str) -> dict[float, tuple]:
+    """Play ``xs`` (each step's reward ``reward``; the episode ends after the last step by ``end``: "fail" or
+    "truncate") and return {x of s_t: (r_option, done_option)} for every transition in the new option's replay."""
+    agent.begin_episode(training=True)
+    for t in range(len(xs) - 1):
+        obs, nxt = np.array([xs[t], 1.0], np.float32), np.array([xs[t + 1], 1.0], np.float32)
+        last = t == len(xs) - 2
+        agent.observe(obs, agent.act(obs), reward, nxt, last and end == "fail", last and end == "truncate", {})
+    out: dict[float, tuple] = {}
+    while len(out) < len(agent.buffer):  # sampling is with replacement: draw until every transition was seen
+        b = agent.buffer.sample(len(agent.buffer))
+        cols = zip(b.obs, b.extras["r_option"], b.extras["done_option"], strict=True)
+        out.update({round(float(o[0]), 2): (round(float(r), 3), float(d)) for o, r, d in cols})
+    return out
+
+
+def test_verified_handover_pays_only_what_holds():
+    # new option acts where x > 0.5. 0.6: hand-over, the frozen option then keeps control 2 steps: +1, end.
+    # 0.7: hand-over, but control comes back at 0.8 after one frozen step: an ordinary step (reward -0.1, no end).
+    # 0.8: hand-over, then the episode fails under the frozen option within the window: a failure (-0.1, end).
+    xs = [0.6, 0.2, 0.1, 0.3, 0.7, 0.2, 0.8, 0.1, 0.05]
+    checked = _option_columns(scripted_agent(handover_check=2), xs, -0.1, "fail")
+    assert checked == {0.6: (1.0, 1.0), 0.7: (-0.1, 0.0), 0.8: (-0.1, 1.0)}
+    # handover_check=0 is the paper's rule: every hand-over is paid at once on beta~'s word
+    assert _option_columns(scripted_agent(), xs, -0.1, "fail") == {0.6: (1.0, 1.0), 0.7: (1.0, 1.0), 0.8: (1.0, 1.0)}
+
+
+def test_verified_handover_at_the_time_limit_is_paid():
+    # cut off during the window, or right at the hand-over step: not a failure (as a truncated rollout)
+    assert _option_columns(scripted_agent(handover_check=5), [0.7, 0.2, 0.1], -0.1, "truncate") == {0.7: (1.0, 1.0)}
+    agent = scripted_agent(handover_check=5)
+    assert _option_columns(agent, [0.7, 0.2], -0.1, "truncate") == {0.7: (1.0, 1.0)}
+    assert agent._pending is None  # nothing is left waiting across episodes (checkpoints are taken between them)
+    no_plus_one = scripted_agent(handover_check=1, inter_option_reward=False)
+    assert _option_columns(no_plus_one, [0.7, 0.2, 0.1], -0.1, "truncate") == {0.7: (-0.1, 1.0)}
+
+
 def test_t_min_keeps_the_acting_option():
     agent = scripted_agent(t_min=3)
     acted = play(agent, [0.0, 0.6, 0.7, 0.8, 0.2, 0.1, 0.1])
