@@ -12,11 +12,18 @@ For every trained SSOC run given:
   (``ssoc.oracle``): ROC AUC, balanced accuracy and accuracy of beta~ = [beta > threshold] against
   [oracle > threshold], and the fraction of termination states.
 
+* **switches** (``--switch-episodes N``, same environments): run the k options on N held-out starts and, at every
+  step, ask the oracle whether options 1..j fail from (s, a_j), j the option that acts; grouped by how control
+  came to option j: a *hand-back* (a later option gave control back to j, the states the +1 reward pays for),
+  a *hand-over* (from an earlier option), or *stay*. A new option that learned to steer into the false negatives
+  of the earlier classifiers (states they wrongly call safe) shows as hand-backs into states that fail.
+
 ``--selection`` evaluates under another selection rule than the run's: ``bottom_up`` (the default since
 2026-12-16), ``top_down`` (the rule before), or ``oracle`` (the oracle in place of every beta~).
 
     .venv/bin/python benchmarks/ssoc_option_prefixes.py runs/rays/ssoc/seed0 [more runs or folders of seed<N>]
-        [--episodes 20] [--beta-states 2000] [--selection config|bottom_up|top_down|oracle] [--json out.json]
+        [--episodes 20] [--beta-states 2000] [--switch-episodes 10] [--selection config|bottom_up|top_down|oracle]
+        [--json out.json]
 """
 
 from __future__ import annotations
@@ -152,6 +159,56 @@ def beta_quality(agent: Any, cfg: Any, n_states: int, selection: str) -> list[di
     return rows
 
 
+def switch_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[dict[str, Any]]:
+    """Oracle failure fraction of the acting option set at hand-backs, hand-overs and other steps."""
+    from ssoc.envs.factory import make_env
+
+    c = _set_rule(agent, cfg, cfg.eval_deterministic, selection)
+    oracle = TerminationOracle.from_config(c)
+    env = make_env(c.env, c.frame_stack, c.env_kwargs)
+    options = list(agent.options)
+    truth: dict[tuple[str, int], list[bool]] = {}
+    ends = np.zeros(len(options), dtype=int)  # failures, by the option acting at the end
+    try:
+        snapshot(env)
+        agent.bind_env(env)
+        for ep in range(episodes):
+            obs, _ = env.reset(seed=HELDOUT_SEED + 500_000 + ep)
+            agent.begin_episode(training=False)
+            prev, done = None, False
+            while not done:
+                action = agent.act(obs, explore=False)
+                j = agent.act_info()["option"]
+                kind = "stay" if prev is None or j == prev else ("hand-back" if j < prev else "hand-over")
+                agent.options = options[: j + 1]  # the oracle of options 1..j+1 (0-based j)
+                fails = oracle.value(agent, env, j + 1, action) > cfg.beta_threshold
+                agent.options = options
+                truth.setdefault((kind, j), []).append(fails)
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+                prev = j
+            if terminated and not info.get("success", False):
+                ends[prev] += 1
+    finally:
+        agent.options = options
+        agent.bind_env(None)
+        agent.cfg = cfg
+        agent._oracle = None
+        env.close()
+        oracle.close()
+    return [
+        {
+            "to_option": j + 1,
+            "how": kind,
+            "steps": len(v),
+            "oracle_fail_fraction": float(np.mean(v)),
+            "episodes": episodes,
+            "failures_ending_under_option": int(ends[j]),
+        }
+        for (kind, j), v in sorted(truth.items(), key=lambda kv: (kv[0][1], kv[0][0]))
+    ]
+
+
 def _fmt(v: Any) -> str:
     if v is None or (isinstance(v, float) and np.isnan(v)):
         return "-"
@@ -163,6 +220,9 @@ def main() -> None:
     ap.add_argument("paths", nargs="+", type=Path, help="SSOC run directories, or folders holding seed<N> runs")
     ap.add_argument("--episodes", type=int, default=0, help="evaluation episodes per prefix (0: the run's own)")
     ap.add_argument("--beta-states", type=int, default=0, help="held-out states for the oracle comparison (0: skip)")
+    ap.add_argument(
+        "--switch-episodes", type=int, default=0, help="held-out episodes for the oracle at switches (0: skip)"
+    )
     ap.add_argument("--selection", choices=["config", "bottom_up", "top_down", "oracle"], default="config")
     ap.add_argument("--json", type=Path, help="also write every number to this JSON file")
     ap.add_argument("--threshold", type=float, help="evaluate with this beta_threshold instead of the run's")
@@ -209,6 +269,16 @@ def main() -> None:
                     f"| {r['beta']} | {r['states']} | {r['termination_fraction']:.3f} | "
                     f"{r['predicted_termination_fraction']:.3f} | {_fmt(r['auc'])} | "
                     f"{r['balanced_accuracy']:.3f} | {r['accuracy']:.3f} |",
+                    flush=True,
+                )
+        if args.switch_episodes:
+            entry["switches"] = switch_truth(agent, cfg, args.switch_episodes, args.selection)
+            print("| control comes to option | how | steps | oracle: options 1..j fail | failures ending under it |")
+            print("|---:|---|---:|---:|---:|")
+            for r in entry["switches"]:
+                print(
+                    f"| {r['to_option']} | {r['how']} | {r['steps']} | {r['oracle_fail_fraction']:.3f} | "
+                    f"{r['failures_ending_under_option']} |",
                     flush=True,
                 )
         out.append(entry)
