@@ -12,6 +12,9 @@ on shared cores hits every variant alike; reports env steps/s and the ratio to t
 "before" is ``ssoc.nets.plain_paths()``: no frame reuse between s and s' in updates, no acting cache, and acting
 computes the log-probability it discards, i.e. what the code before the speed paths computed, in the same order.
 "after" is the default. SSOC variants also differ in ``beta_encoder`` ("own", the default, or "critic").
+``--malloc both`` plays every variant twice, with glibc's default malloc thresholds and with the ones every run
+sets (``ssoc.allocator``), switched by ``mallopt`` before each turn; ``default`` or ``tuned`` (the default) plays
+one of them.
 
 Each variant builds a fresh agent and environment from the preset (seed 0), plays until the updates have started
 (``--learning-starts`` random steps; SSOC's warm-up counts the new option's own transitions) and ``--untimed``
@@ -33,6 +36,7 @@ import numpy as np
 import torch
 
 from ssoc.agents import make_agent
+from ssoc.allocator import GLIBC_DEFAULT, TUNED, set_thresholds
 from ssoc.envs.factory import make_env
 from ssoc.nets import plain_paths
 from ssoc.presets import build_config
@@ -99,7 +103,17 @@ class Variant:
     """One agent and its environment, played in chunks (the episode goes on across chunks) with the time of the
     timed chunks summed up."""
 
-    def __init__(self, preset: str, algo: str, before: bool, overrides: dict, mode: str, args: argparse.Namespace):
+    def __init__(
+        self,
+        preset: str,
+        algo: str,
+        before: bool,
+        overrides: dict,
+        mode: str,
+        args: argparse.Namespace,
+        malloc: str = "tuned",
+    ):
+        self.malloc = malloc
         cfg = build_config(
             preset,
             {"algo": algo, "device": args.device, "threads": args.threads, "seed": args.seed,
@@ -129,6 +143,7 @@ class Variant:
         self.u0, self.own0 = _updates(agent), _new_option_steps(agent)
 
     def play(self, n: int, timed: bool = False) -> int:
+        set_thresholds(**(TUNED if self.malloc == "tuned" else GLIBC_DEFAULT))
         with plain_paths(self.before):
             if timed:
                 w0, c0 = time.perf_counter(), time.process_time()
@@ -174,6 +189,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--malloc", choices=["tuned", "default", "both"], default="tuned", help="glibc thresholds")
     ap.add_argument("--only", nargs="*", default=None, help="variant names to run (substring match)")
     args = ap.parse_args()
     mode, variants = CASES[args.case]
@@ -185,7 +201,13 @@ def main() -> None:
     if not variants:
         return
     steps = args.steps or {"train": 60, "option2": 60, "eval": 300}[mode]
-    live = {name: Variant(preset, algo, before, extra, mode, args) for name, preset, algo, before, extra in variants}
+    mallocs = ["default", "tuned"] if args.malloc == "both" else [args.malloc]
+    variants = [
+        (f"{name} [malloc {m}]" if len(mallocs) > 1 else name, preset, algo, before, extra, m)
+        for name, preset, algo, before, extra in variants
+        for m in mallocs
+    ]
+    live = {v[0]: Variant(*v[1:5], mode, args, malloc=v[5]) for v in variants}
     chunk = max(1, steps // args.chunks)
     for _ in range(args.chunks):  # turns: load on shared cores hits every variant alike
         for v in live.values():
@@ -201,6 +223,7 @@ def main() -> None:
     for v in live.values():
         v.close()
     print(json.dumps({"case": args.case, "first": variants[0][0], "device": args.device, "threads": args.threads,
+                      "malloc": args.malloc,
                       "chunks": args.chunks, "machine": platform.processor() or platform.machine(),
                       "versions": versions()}))  # fmt: skip
 

@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from ssoc.allocator import allocator_state
+
 
 def git_commit(path: str | Path | None = None) -> str | None:
     """The current commit of the checkout holding this package (``-dirty`` when it has changes), or None."""
@@ -45,4 +47,5 @@ def run_info() -> dict:
         "git_commit": git_commit(),
         "command": sys.argv,
         "host": platform.node(),
+        "malloc": allocator_state(),  # ssoc.allocator: "tuned" unless turned off
     }

@@ -43,6 +43,7 @@ import torch
 
 from ssoc.agents import make_agent
 from ssoc.agents.base import Agent, set_learning_rate
+from ssoc.allocator import tune_allocator
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic, write_json_atomic
 from ssoc.config import LEGACY_VALUES, ConfigError, RunConfig, field_names, resume_changes, validate_config
 from ssoc.envs.factory import make_env
@@ -66,6 +67,7 @@ def setup_torch(cfg: RunConfig) -> None:
         raise UserError(f"unknown device {cfg.device!r} (cpu, cuda, cuda:N)")
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
+    tune_allocator()  # glibc malloc thresholds: speed only (ssoc.allocator)
 
 
 class RunLogger:
