@@ -499,6 +499,12 @@ def test_rays_presets_and_a_tiny_training_run(tmp_path):
     assert composition.env_kwargs == {"layout": "random"} and composition.alpha_min == 0.5
     assert composition.refit_first_beta and build_config("corridor-rays-random-sac").algo == "sac"
     assert DEFAULT_PRESET_FOR_ENV["ssoc/CorridorRays-v0"] == "corridor-rays"
+    # the larger buffer D: the same settings but every beta refit on 5000 rollout transitions
+    for base, d5000 in [("corridor-rays-random", "corridor-rays-random-d5000"), ("corridor", "corridor-d5000")]:
+        a, b = build_config(base).to_dict(), build_config(d5000).to_dict()
+        changed = {k for k in a if a[k] != b[k]}
+        assert changed <= {"refit_first_beta", "bce_rollout_transitions", "steps"}
+        assert b["refit_first_beta"] and b["bce_rollout_transitions"] == 5000
     tiny = dict(steps=120, learning_starts=40, batch_size=8, hidden=(16,), mlp_hidden=(16,), eval_every=0)
     tiny.update(eval_episodes=1, checkpoint_every=120, log_every=60, threads=1, option_max_steps=60)
     tiny.update(bce_rollout_transitions=60, bce_steps=5)

@@ -51,6 +51,10 @@ _CORRIDOR_RAYS_RANDOM: dict[str, Any] = {
     "refit_first_beta": True,
     "steps": 120_000,
 }
+# Beyond the paper (issue 15, results.md "A larger buffer D"): every nested beta, option 1's too, refit by BCE on a
+# buffer D of 5000 rollout transitions instead of the paper's 1000. On the rays random mazes this is what made
+# the options add up (options 1..3 3.6-5.6x as far as option 1 alone, never shorter with an added option).
+_COMPOSING: dict[str, Any] = {"refit_first_beta": True, "bce_rollout_transitions": 5000}
 # What turns a pixel corridor preset into its range-finder version (with env set to the ...Rays-v0 id).
 CORRIDOR_RAYS_OVERRIDES: dict[str, Any] = {
     k: _CORRIDOR_RAYS[k] for k in ("frame_stack", "encoder", "mlp_hidden", "eval_every")
@@ -92,6 +96,8 @@ _DUCKIETOWN: dict[str, Any] = {
 
 PRESETS: dict[str, dict[str, Any]] = {
     "corridor": {**_CORRIDOR, "steps": 300_000},
+    # the paper's corridor with the larger buffer D (above); steps: room for 3 options by the alpha_min rule alone
+    "corridor-d5000": {**_CORRIDOR, **_COMPOSING, "steps": 1_000_000},
     "corridor-4": {**_CORRIDOR, "max_options": 4, "steps": 400_000},
     "corridor-4-no-plus-one": {**_CORRIDOR, "max_options": 4, "steps": 400_000, "inter_option_reward": False},
     # Table II - colour corridor
@@ -144,6 +150,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "corridor-rays-soc": {**_CORRIDOR_RAYS, "algo": "soc", "max_options": 3},
     "corridor-rays-random": {**_CORRIDOR_RAYS_RANDOM},
     "corridor-rays-random-sac": {**_CORRIDOR_RAYS_RANDOM, "algo": "sac"},
+    "corridor-rays-random-d5000": {**_CORRIDOR_RAYS_RANDOM, **_COMPOSING},
     # --- External testbeds (optional extras; see docs/envs.md) ---
     # Table III - Atari River Raid: Nature-DQN CNN, discrete SAC, only the last 25 steps of each episode kept.
     "riverraid": {**_RIVERRAID, "max_options": 2, "steps": 400_000},
