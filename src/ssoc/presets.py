@@ -51,9 +51,9 @@ _CORRIDOR_RAYS_RANDOM: dict[str, Any] = {
     "refit_first_beta": True,
     "steps": 120_000,
 }
-# Beyond the paper (issue 15, results.md "A larger buffer D"): every nested beta, option 1's too, refit by BCE on a
-# buffer D of 5000 rollout transitions instead of the paper's 1000. On the rays random mazes this is what made
-# the options add up (options 1..3 3.6-5.6x as far as option 1 alone, never shorter with an added option).
+# Beyond the paper (issue 15, results.md "Where the learned betas fail"): every nested beta, option 1's too, refit
+# by BCE on a buffer D of 5000 rollout transitions instead of the paper's 1000. On the rays random mazes the options
+# then added up in 2 of the 4 seeds that can show it (3.6x, 5.6x), as without it; with --set bce_steps=2000 in 3.
 _COMPOSING: dict[str, Any] = {"refit_first_beta": True, "bce_rollout_transitions": 5000}
 # What turns a pixel corridor preset into its range-finder version (with env set to the ...Rays-v0 id).
 CORRIDOR_RAYS_OVERRIDES: dict[str, Any] = {
