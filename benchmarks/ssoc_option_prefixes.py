@@ -29,8 +29,10 @@ For every trained SSOC run given:
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -97,23 +99,39 @@ def prefix_rows(
     return rows
 
 
+@contextlib.contextmanager
+def _oracle_session(agent: Any, cfg: Any, selection: str) -> Iterator[tuple[Any, TerminationOracle, Any]]:
+    """The run's action rule and ``selection`` installed in ``agent``, an oracle and a held-out environment bound
+    to it; on exit the agent gets its config and options back and both are closed."""
+    from ssoc.envs.factory import make_env
+
+    options = list(agent.options)
+    c = _set_rule(agent, cfg, cfg.eval_deterministic, selection)
+    oracle = TerminationOracle.from_config(c)
+    env = make_env(c.env, c.frame_stack, c.env_kwargs)
+    try:
+        snapshot(env)  # fails early with a clear message for envs without snapshots
+        agent.bind_env(env)
+        yield c, oracle, env
+    finally:
+        agent.options = options
+        agent.bind_env(None)
+        agent.cfg = cfg
+        agent._oracle = None
+        env.close()
+        oracle.close()
+
+
 def beta_quality(agent: Any, cfg: Any, n_states: int, selection: str) -> list[dict[str, Any]]:
     """beta_{1..i}(s, a_i) against the oracle on ``n_states`` held-out states of the k options' rollouts."""
     import torch
 
-    from ssoc.envs.factory import make_env
-
-    c = _set_rule(agent, cfg, cfg.eval_deterministic, selection)
-    det = c.eval_deterministic
-    oracle = TerminationOracle.from_config(c)
-    env = make_env(c.env, c.frame_stack, c.env_kwargs)
     k = agent.k
     probs: list[list[float]] = [[] for _ in range(k)]
     truth: list[list[float]] = [[] for _ in range(k)]
     ep = 0
-    try:
-        snapshot(env)  # fails early with a clear message for envs without snapshots
-        agent.bind_env(env)
+    with _oracle_session(agent, cfg, selection) as (c, oracle, env):
+        det = c.eval_deterministic
         while len(truth[0]) < n_states:
             obs, _ = env.reset(seed=HELDOUT_SEED + ep)
             ep += 1
@@ -132,12 +150,6 @@ def beta_quality(agent: Any, cfg: Any, n_states: int, selection: str) -> list[di
                 action = agent.act(obs, explore=False)
                 obs, _, terminated, truncated, _ = env.step(action)
                 done = terminated or truncated
-    finally:
-        agent.bind_env(None)
-        agent.cfg = cfg
-        agent._oracle = None
-        env.close()
-        oracle.close()
     thr = cfg.beta_threshold
     rows = []
     for i in range(k):
@@ -161,17 +173,10 @@ def beta_quality(agent: Any, cfg: Any, n_states: int, selection: str) -> list[di
 
 def switch_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[dict[str, Any]]:
     """Oracle failure fraction of the acting option set at hand-backs, hand-overs and other steps."""
-    from ssoc.envs.factory import make_env
-
-    c = _set_rule(agent, cfg, cfg.eval_deterministic, selection)
-    oracle = TerminationOracle.from_config(c)
-    env = make_env(c.env, c.frame_stack, c.env_kwargs)
     options = list(agent.options)
     truth: dict[tuple[str, int], list[bool]] = {}
     ends = np.zeros(len(options), dtype=int)  # failures, by the option acting at the end
-    try:
-        snapshot(env)
-        agent.bind_env(env)
+    with _oracle_session(agent, cfg, selection) as (_, oracle, env):
         for ep in range(episodes):
             obs, _ = env.reset(seed=HELDOUT_SEED + 500_000 + ep)
             agent.begin_episode(training=False)
@@ -189,13 +194,6 @@ def switch_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[di
                 prev = j
             if terminated and not info.get("success", False):
                 ends[prev] += 1
-    finally:
-        agent.options = options
-        agent.bind_env(None)
-        agent.cfg = cfg
-        agent._oracle = None
-        env.close()
-        oracle.close()
     return [
         {
             "to_option": j + 1,
@@ -207,6 +205,14 @@ def switch_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[di
         }
         for (kind, j), v in sorted(truth.items(), key=lambda kv: (kv[0][1], kv[0][0]))
     ]
+
+
+def _print_table(header: str, rule: str, rows: Iterable[str]) -> None:
+    """A markdown table, each row flushed as it is computed (the rows are lazy: evaluations can be slow)."""
+    print(header)
+    print(rule)
+    for row in rows:
+        print(row, flush=True)
 
 
 def _fmt(v: Any) -> str:
@@ -252,35 +258,38 @@ def main() -> None:
         rules = {"both": (True, False), "mean": (True,), "sampled": (False,)}[args.actions]
         entry["prefixes"] = prefix_rows(agent, cfg, episodes, args.selection, rules)
         print(f"\n{run}  selection: {sel}  ({episodes} evaluation episodes)")
-        print("| actions | options | eval length | success | share of steps per option |")
-        print("|---|---:|---|---:|---|")
-        for r in entry["prefixes"]:
-            print(
+        _print_table(
+            "| actions | options | eval length | success | share of steps per option |",
+            "|---|---:|---|---:|---|",
+            (
                 f"| {r['actions']} | 1..{r['options']} | {r['length_mean']:.1f} +- {r['length_std']:.1f} | "
-                f"{_fmt(r['success_rate'])} | {' / '.join(f'{s:.2f}' for s in r['option_share'])} |",
-                flush=True,
-            )
+                f"{_fmt(r['success_rate'])} | {' / '.join(f'{s:.2f}' for s in r['option_share'])} |"
+                for r in entry["prefixes"]
+            ),
+        )
         if args.beta_states:
             entry["beta"] = beta_quality(agent, cfg, args.beta_states, args.selection)
-            print("| nested beta | states | termination fraction (oracle) | predicted | AUC | balanced acc. | acc. |")
-            print("|---|---:|---:|---:|---:|---:|---:|")
-            for r in entry["beta"]:
-                print(
+            _print_table(
+                "| nested beta | states | termination fraction (oracle) | predicted | AUC | balanced acc. | acc. |",
+                "|---|---:|---:|---:|---:|---:|---:|",
+                (
                     f"| {r['beta']} | {r['states']} | {r['termination_fraction']:.3f} | "
                     f"{r['predicted_termination_fraction']:.3f} | {_fmt(r['auc'])} | "
-                    f"{r['balanced_accuracy']:.3f} | {r['accuracy']:.3f} |",
-                    flush=True,
-                )
+                    f"{r['balanced_accuracy']:.3f} | {r['accuracy']:.3f} |"
+                    for r in entry["beta"]
+                ),
+            )
         if args.switch_episodes:
             entry["switches"] = switch_truth(agent, cfg, args.switch_episodes, args.selection)
-            print("| control comes to option | how | steps | oracle: options 1..j fail | failures ending under it |")
-            print("|---:|---|---:|---:|---:|")
-            for r in entry["switches"]:
-                print(
+            _print_table(
+                "| control comes to option | how | steps | oracle: options 1..j fail | failures ending under it |",
+                "|---:|---|---:|---:|---:|",
+                (
                     f"| {r['to_option']} | {r['how']} | {r['steps']} | {r['oracle_fail_fraction']:.3f} | "
-                    f"{r['failures_ending_under_option']} |",
-                    flush=True,
-                )
+                    f"{r['failures_ending_under_option']} |"
+                    for r in entry["switches"]
+                ),
+            )
         out.append(entry)
         agent.close()
     if args.json:
