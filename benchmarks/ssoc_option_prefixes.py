@@ -20,10 +20,12 @@ For every trained SSOC run given:
 
 ``--selection`` evaluates under another selection rule than the run's: ``bottom_up`` (the default since
 2026-12-16), ``top_down`` (the rule before), or ``oracle`` (the oracle in place of every beta~).
+``--oracle-levels 2`` (or ``1,2``): the oracle in place of the named nested betas only (beta_{1..2} here), the
+learned classifiers elsewhere: which level's classifier costs the episode length.
 
     .venv/bin/python benchmarks/ssoc_option_prefixes.py runs/rays/ssoc/seed0 [more runs or folders of seed<N>]
         [--episodes 20] [--beta-states 2000] [--switch-episodes 10] [--selection config|bottom_up|top_down|oracle]
-        [--json out.json]
+        [--oracle-levels 1,2] [--json out.json]
 """
 
 from __future__ import annotations
@@ -66,6 +68,20 @@ def _set_rule(agent: Any, cfg: Any, deterministic: bool, selection: str) -> Any:
     agent.cfg = new
     agent._oracle = None  # rebuilt for the new action rule when asked
     return new
+
+
+def oracle_at_levels(agent: Any, levels: set[int]) -> None:
+    """Make ``agent`` ask the termination oracle instead of its classifier beta_{1..i} for the 1-based levels i
+    in ``levels`` (the others stay learned); the oracle reads the env that evaluation binds."""
+    learned = agent._terminates
+
+    def terminates(obs_t: Any, i: int, action_env: Any) -> bool:
+        if i + 1 not in levels:
+            return learned(obs_t, i, action_env)
+        thr = agent.cfg.beta_threshold
+        return agent.oracle_value(i + 1, agent._to_env(action_env), threshold=thr) > thr
+
+    agent._terminates = terminates
 
 
 def prefix_rows(
@@ -230,6 +246,11 @@ def main() -> None:
         "--switch-episodes", type=int, default=0, help="held-out episodes for the oracle at switches (0: skip)"
     )
     ap.add_argument("--selection", choices=["config", "bottom_up", "top_down", "oracle"], default="config")
+    ap.add_argument(
+        "--oracle-levels",
+        default="",
+        help="comma-separated 1-based levels i whose beta_{1..i} the oracle replaces (the others stay learned)",
+    )
     ap.add_argument("--json", type=Path, help="also write every number to this JSON file")
     ap.add_argument("--threshold", type=float, help="evaluate with this beta_threshold instead of the run's")
     ap.add_argument(
@@ -253,6 +274,12 @@ def main() -> None:
         sel = args.selection
         if sel == "config":
             sel = f"config ({cfg.ssoc_selection}, oracle {cfg.ssoc_oracle})"
+        if args.oracle_levels:
+            if args.selection == "oracle":
+                raise SystemExit("--oracle-levels mixes the oracle with learned betas: not with --selection oracle")
+            levels = {int(v) for v in args.oracle_levels.split(",")}
+            oracle_at_levels(agent, levels)
+            sel += f", oracle at levels {sorted(levels)}"
         entry: dict[str, Any] = {"run": str(run), "selection": sel, "episodes": episodes}
         entry["beta_threshold"] = cfg.beta_threshold
         rules = {"both": (True, False), "mean": (True,), "sampled": (False,)}[args.actions]

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import numpy as np
@@ -313,10 +314,12 @@ def test_two_options_end_to_end(tmp_path):
     assert res["episodes"] == 2 and all("option_fraction" in r for r in res["per_episode"])
 
 
-def test_ssoc_resume_mid_option_is_exact(tmp_path):
+@pytest.mark.parametrize("earlier_beta_td", [False, True])
+def test_ssoc_resume_mid_option_is_exact(tmp_path, earlier_beta_td):
     cfg = tiny_config(
         algo="ssoc", max_options=2, steps=500, lr=3e-3, alpha_min=0.01, option_max_steps=200,
         learning_starts=30, bce_rollout_transitions=80, bce_steps=10, checkpoint_every=20,
+        earlier_beta_td=earlier_beta_td,
     )  # fmt: skip
     full = Trainer(cfg, tmp_path / "full", progress=False)
     full.train()
@@ -331,6 +334,8 @@ def test_ssoc_resume_mid_option_is_exact(tmp_path):
     for a, b in zip(full.agent.options, resumed.agent.options, strict=True):
         for (k, x), y in zip(a.learner.state_dict().items(), b.learner.state_dict().values(), strict=True):
             assert torch.equal(x, y), k
+        for (k, x), y in zip(a.beta.state_dict().items(), b.beta.state_dict().values(), strict=True):
+            assert torch.equal(x, y), k  # with earlier_beta_td, option 1's beta stepped on after its freeze
 
 
 def test_new_option_warms_up_on_its_own_transitions():
@@ -417,3 +422,87 @@ def test_option_figures_of_random_mazes_use_one_maze():
     assert {(env.reset(seed=s)[0] is not None) and env.unwrapped.layout_seed for s in range(4)} == {FIGURE_LAYOUT_SEED}
     fixed = tiny_config(algo="ssoc", env="ssoc/CorridorRays-v0")
     assert figure_env_kwargs(fixed) == {}
+
+
+def _agent_with_frozen_options(n: int, **kw) -> SSOCAgent:
+    """n options with random networks, options 1..n-1 frozen, option n in training."""
+    cfg = tiny_config(algo="ssoc", max_options=n, learning_starts=0, batch_size=4, **kw)
+    env = make_env(cfg.env)
+    agent = SSOCAgent(env.observation_space, env.action_space, cfg)
+    for _ in range(n - 1):
+        agent.current.freeze()
+        agent._begin_option()
+    return agent
+
+
+def test_batched_selection_matches_execute():
+    torch.manual_seed(0)
+    agent = _agent_with_frozen_options(3)
+    rng = np.random.default_rng(0)
+    states = [np.array([rng.uniform(-1, 1), rng.uniform(0, 1)], np.float32) for _ in range(64)]
+    obs_t = agent._obs(np.stack(states))
+    # a threshold at the median of beta_1 over these states, so that both branches of the rule occur
+    a1 = agent.options[0].learner.act_tensor(obs_t, True)
+    p1 = torch.sigmoid(agent.options[0].beta(obs_t, agent._unit(agent.options[0], a1)))
+    agent.cfg = dataclasses.replace(agent.cfg, beta_threshold=float(p1.median()))
+    for n in (1, 2, 3):
+        batched = agent.select_actions(obs_t, n)
+        chosen = set()
+        for s, a in zip(states, batched, strict=True):
+            a_ref, i, _ = agent.execute(s, n=n, deterministic=True, need_flag=False)
+            chosen.add(i)
+            assert float(a[0]) == pytest.approx(float(a_ref[0]), abs=1e-6)
+        if n > 1:
+            assert len(chosen) > 1  # the case tests a mix of options, not one
+
+
+def _batch(agent: SSOCAgent) -> dict:
+    obs = agent._obs(np.array([[0.1, 1.0], [0.5, 0.5], [-0.3, 0.2], [0.9, 0.0]], np.float32))
+    nxt = agent._obs(np.array([[0.2, 0.9], [0.6, 0.4], [-0.2, 0.1], [1.0, 0.0]], np.float32))
+    return {
+        "obs": obs,
+        "next_obs": nxt,
+        "action": torch.tensor([[0.3], [-0.5], [0.0], [0.9]]),
+        "terminated": torch.tensor([0.0, 0.0, 1.0, 1.0]),
+        "extras": {"r_beta": torch.tensor([0.0, 0.0, 1.0, 0.0])},  # row 3 fails, row 4 ends in success
+    }
+
+
+def test_earlier_beta_td_step_against_hand_computation():
+    torch.manual_seed(0)
+    agent = _agent_with_frozen_options(2, earlier_beta_td=True, gamma_beta=0.9)
+    one = agent.options[0]
+    b = _batch(agent)
+    seen = []
+    one.beta_target.forward = lambda o, a: (seen.append(a.clone()), torch.full((len(a),), 0.4))[1]
+    with torch.no_grad():
+        logits = one.beta(b["obs"], one.learner.to_unit_action(b["action"]))
+    y = torch.tensor([0.0, 0.0, 1.0, 0.0]) + 0.9 * torch.tensor([1.0, 1.0, 0.0, 0.0]) * torch.sigmoid(torch.tensor(0.4))
+    expected = torch.nn.functional.binary_cross_entropy_with_logits(logits, y)
+    before = [p.clone() for p in one.beta.parameters()]
+    policy_before = [p.clone() for p in one.learner.parameters()]
+    loss = agent._earlier_beta_td(0, b)
+    assert loss == pytest.approx(float(expected), rel=1e-5)
+    # a_{t+1}: what option 1 alone takes at s_{t+1} by the run's action rule (the mean), as beta's input
+    pi1 = one.learner.to_unit_action(one.learner.act_tensor(b["next_obs"], True).float())
+    assert torch.allclose(seen[0], pi1)
+    assert any(not torch.equal(p, q) for p, q in zip(before, one.beta.parameters(), strict=True))
+    assert all(torch.equal(p, q) for p, q in zip(policy_before, one.learner.parameters(), strict=True))
+    assert not any(p.requires_grad for p in one.beta.parameters())  # frozen again after its step
+
+
+@pytest.mark.parametrize("on", [False, True])
+def test_earlier_betas_step_only_when_asked(on):
+    torch.manual_seed(0)
+    agent = _agent_with_frozen_options(3, earlier_beta_td=on)
+    extras = {"r_option": 0.0, "done_option": 0.0, "r_beta": 0.0, "next_action_0": 0.1, "next_new_acts": 0.0}
+    obs = np.array([0.1, 1.0], np.float32)
+    for buf in (agent.buffer, agent.beta_buffer):
+        for _ in range(4):
+            buf.add(obs, np.array([0.2], np.float32), 0.0, obs, False, False, extras)
+    before = [[p.clone() for p in o.beta.parameters()] for o in agent.options[:2]]
+    m = agent._update()
+    for o, ps in zip(agent.options[:2], before, strict=True):
+        changed = any(not torch.equal(p, q) for p, q in zip(ps, o.beta.parameters(), strict=True))
+        assert changed == on
+    assert ("beta_td_loss_1" in m and "beta_td_loss_2" in m) == on

@@ -79,6 +79,10 @@ class RunConfig:
     # beta's encoder: "own" = its own, trained by its loss (the paper's separate network); "critic" = a head on the
     # option's critic encoder, read without gradients (its target on the critic's target encoder): no encoder pass
     beta_encoder: Literal["own", "critic"] = "own"
+    # The frozen options' nested betas beta_{1..i}, i < k, keep their TD updates (eq. td_update, off-policy) on
+    # the combined policy's transitions while option k trains, a_{t+1} picked by options 1..i: they learn the
+    # states the later options bring (False: frozen with their option, the paper)
+    earlier_beta_td: bool = False
     refit_first_beta: bool = False  # the corridor paper setting does not refit option 1's beta
     bce_rollout_transitions: int = 1000  # buffer D of Algorithm 1 (paper: at most 1000)
     bce_steps: int = 500
@@ -287,6 +291,7 @@ FIELD_RULES: dict[str, Rule] = {
     "beta_td_on_all_steps": _only(_BOOL, *_SSOC),
     "beta_td_next_action": _only(_literal("beta_td_next_action"), *_SSOC),
     "beta_encoder": _only(_literal("beta_encoder"), *_SSOC),
+    "earlier_beta_td": _only(_BOOL, *_SSOC),
     "refit_first_beta": _only(_BOOL, *_SSOC),
     "bce_rollout_transitions": _only(_int(1), *_SSOC),
     "bce_steps": _only(_int(1), *_SSOC),

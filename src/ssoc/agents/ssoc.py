@@ -593,7 +593,50 @@ class SSOCAgent:
         m["beta_td_loss"] = float(beta_loss.detach())
         m["beta_mean"] = float(torch.sigmoid(logits.detach()).mean())
         m["option"] = float(self.k)
+        if cfg.earlier_beta_td:
+            for i in range(self.k - 1):
+                m[f"beta_td_loss_{i + 1}"] = self._earlier_beta_td(i, b)
         return m
+
+    def _unit(self, opt: Option, a: torch.Tensor) -> torch.Tensor:
+        """An action batch as beta's input: indices (discrete) or the [-1, 1] units of the option's squashing."""
+        return a.long() if self.discrete else opt.learner.to_unit_action(a.float().view(len(a), -1))
+
+    @torch.no_grad()
+    def select_actions(self, obs_t: dict, n: int) -> torch.Tensor:
+        """Algorithm 2 over options 1..n (bottom-up rule, the run's action rule) for a batch of observations: the
+        action of the first option i whose beta~_{1..i}(s, a_i) says continue, else option n's; in the
+        environment's units. The batched form of :meth:`execute` without the oracle."""
+        det, thr = self.cfg.eval_deterministic, self.cfg.beta_threshold
+        out, undecided = None, None
+        for j, opt in enumerate(self.options[:n]):
+            a = opt.learner.act_tensor(obs_t, det)
+            if out is None:
+                out, undecided = a.clone(), torch.ones(len(a), dtype=torch.bool, device=a.device)
+            take = undecided.clone()
+            if j < n - 1:
+                take &= torch.sigmoid(opt.beta(obs_t, self._unit(opt, a))) <= thr
+            out[take] = a[take]
+            undecided &= ~take
+        return out
+
+    def _earlier_beta_td(self, i: int, b: dict) -> float:
+        """One TD step (eq. td_update) of the frozen beta_{1..i+1} (0-based ``i``) on the beta batch ``b`` of
+        option k's training: off-policy, with a_{t+1} the one options 1..i+1 would take at s_{t+1}."""
+        opt = self.options[i]
+        with torch.no_grad():
+            next_a = self._unit(opt, self.select_actions(b["next_obs"], i + 1))
+            y = b["extras"]["r_beta"].float() + self.cfg.gamma_beta * (1.0 - b["terminated"]) * torch.sigmoid(
+                opt.beta_target(b["next_obs"], next_a)
+            )
+        opt.beta.requires_grad_(True)
+        loss = F.binary_cross_entropy_with_logits(opt.beta(b["obs"], self._unit(opt, b["action"])), y)
+        opt.beta_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.beta_opt.step()
+        opt.beta.requires_grad_(False)
+        polyak_update(opt.beta, opt.beta_target, self.cfg.tau)
+        return float(loss.detach())
 
     def _check_finished(self) -> None:
         if self.stop_reason is not None:
@@ -758,7 +801,8 @@ class SSOCAgent:
                     "optim": {} if o.frozen else o.learner.optim_state_dict(),  # frozen: no more steps
                     "beta": o.beta.state_dict(),
                     "beta_target": o.beta_target.state_dict(),
-                    "beta_opt": {} if o.frozen else o.beta_opt.state_dict(),
+                    # a frozen option's beta steps on only with earlier_beta_td
+                    "beta_opt": {} if o.frozen and not self.cfg.earlier_beta_td else o.beta_opt.state_dict(),
                     "frozen": o.frozen,
                     "stats": json.dumps(o.stats),
                 }
