@@ -10,7 +10,9 @@ For every trained SSOC run given:
   at each state s and each level i = 1..k ask option i for its action a_i by that rule and compare
   beta_{1..i}(s, a_i) with the termination oracle's failure value of options 1..i from (s, a_i)
   (``ssoc.oracle``): ROC AUC, balanced accuracy and accuracy of beta~ = [beta > threshold] against
-  [oracle > threshold], and the fraction of termination states.
+  [oracle > threshold], and the fraction of termination states. ``--beta-rollout-options J``: the same on the
+  rollouts of the first J options only (J = 1: beta_1 on option 1's own states, the distribution it learned on,
+  against the states the full set brings it).
 
 * **switches** (``--switch-episodes N``, same environments): run the k options on N held-out starts and, at every
   step, ask the oracle whether options 1..j fail from (s, a_j), j the option that acts; grouped by how control
@@ -20,12 +22,15 @@ For every trained SSOC run given:
 
 ``--selection`` evaluates under another selection rule than the run's: ``bottom_up`` (the default since
 2026-12-16), ``top_down`` (the rule before), or ``oracle`` (the oracle in place of every beta~).
+``--refit-earlier-betas``: before measuring, refit the run's beta_{1..i}, i < k, by
+``SSOCAgent.refit_earlier_betas`` (the paper's rollout labels plus the labels that rollouts of all k options still
+determine); in memory only, the run is not changed.
 ``--oracle-levels 2`` (or ``1,2``): the oracle in place of the named nested betas only (beta_{1..2} here), the
 learned classifiers elsewhere: which level's classifier costs the episode length.
 
     .venv/bin/python benchmarks/ssoc_option_prefixes.py runs/rays/ssoc/seed0 [more runs or folders of seed<N>]
         [--episodes 20] [--beta-states 2000] [--switch-episodes 10] [--selection config|bottom_up|top_down|oracle]
-        [--oracle-levels 1,2] [--json out.json]
+        [--oracle-levels 1,2] [--refit-earlier-betas] [--json out.json]
 """
 
 from __future__ import annotations
@@ -138,15 +143,17 @@ def _oracle_session(agent: Any, cfg: Any, selection: str) -> Iterator[tuple[Any,
         oracle.close()
 
 
-def beta_quality(agent: Any, cfg: Any, n_states: int, selection: str) -> list[dict[str, Any]]:
-    """beta_{1..i}(s, a_i) against the oracle on ``n_states`` held-out states of the k options' rollouts."""
+def beta_quality(agent: Any, cfg: Any, n_states: int, selection: str, rollout_options: int = 0) -> list[dict[str, Any]]:
+    """beta_{1..i}(s, a_i) against the oracle on ``n_states`` held-out states of the rollouts of the first
+    ``rollout_options`` options (0: all k; 1: option 1's own states, the distribution beta_1 was trained on)."""
     import torch
 
-    k = agent.k
+    k = rollout_options or agent.k
     probs: list[list[float]] = [[] for _ in range(k)]
     truth: list[list[float]] = [[] for _ in range(k)]
     ep = 0
     with _oracle_session(agent, cfg, selection) as (c, oracle, env):
+        agent.options = agent.options[:k]  # the session gives all of them back
         det = c.eval_deterministic
         while len(truth[0]) < n_states:
             obs, _ = env.reset(seed=HELDOUT_SEED + ep)
@@ -245,11 +252,22 @@ def main() -> None:
     ap.add_argument(
         "--switch-episodes", type=int, default=0, help="held-out episodes for the oracle at switches (0: skip)"
     )
+    ap.add_argument(
+        "--beta-rollout-options",
+        type=int,
+        default=0,
+        help="measure the betas on rollouts of only the first J options (0: all; 1: beta_1 on option 1's own states)",
+    )
     ap.add_argument("--selection", choices=["config", "bottom_up", "top_down", "oracle"], default="config")
     ap.add_argument(
         "--oracle-levels",
         default="",
         help="comma-separated 1-based levels i whose beta_{1..i} the oracle replaces (the others stay learned)",
+    )
+    ap.add_argument(
+        "--refit-earlier-betas",
+        action="store_true",
+        help="refit beta_{1..i}, i < k, on the k options' rollouts before measuring (in memory; the run is unchanged)",
     )
     ap.add_argument("--json", type=Path, help="also write every number to this JSON file")
     ap.add_argument("--threshold", type=float, help="evaluate with this beta_threshold instead of the run's")
@@ -274,6 +292,12 @@ def main() -> None:
         sel = args.selection
         if sel == "config":
             sel = f"config ({cfg.ssoc_selection}, oracle {cfg.ssoc_oracle})"
+        if args.refit_earlier_betas:
+            import torch
+
+            torch.manual_seed(cfg.seed)
+            refit = agent.refit_earlier_betas()
+            sel += ", earlier betas refit"
         if args.oracle_levels:
             if args.selection == "oracle":
                 raise SystemExit("--oracle-levels mixes the oracle with learned betas: not with --selection oracle")
@@ -281,6 +305,8 @@ def main() -> None:
             oracle_at_levels(agent, levels)
             sel += f", oracle at levels {sorted(levels)}"
         entry: dict[str, Any] = {"run": str(run), "selection": sel, "episodes": episodes}
+        if args.refit_earlier_betas:
+            entry["refit_earlier_betas"] = refit
         entry["beta_threshold"] = cfg.beta_threshold
         rules = {"both": (True, False), "mean": (True,), "sampled": (False,)}[args.actions]
         entry["prefixes"] = prefix_rows(agent, cfg, episodes, args.selection, rules)
@@ -295,7 +321,8 @@ def main() -> None:
             ),
         )
         if args.beta_states:
-            entry["beta"] = beta_quality(agent, cfg, args.beta_states, args.selection)
+            entry["beta"] = beta_quality(agent, cfg, args.beta_states, args.selection, args.beta_rollout_options)
+            entry["beta_rollout_options"] = args.beta_rollout_options or agent.k
             _print_table(
                 "| nested beta | states | termination fraction (oracle) | predicted | AUC | balanced acc. | acc. |",
                 "|---|---:|---:|---:|---:|---:|---:|",

@@ -6,7 +6,14 @@ import pytest
 import torch
 
 from conftest import tiny_config
-from ssoc.agents.ssoc import SSOCAgent, balanced_indices, bce_labels, nested_selection, termination_accuracy
+from ssoc.agents.ssoc import (
+    SSOCAgent,
+    balanced_indices,
+    bce_labels,
+    nested_selection,
+    segment_labels,
+    termination_accuracy,
+)
 from ssoc.envs.factory import make_env
 from ssoc.replay import ReplayBuffer
 from ssoc.trainer import Trainer, evaluate
@@ -506,3 +513,44 @@ def test_earlier_betas_step_only_when_asked(on):
         changed = any(not torch.equal(p, q) for p, q in zip(ps, o.beta.parameters(), strict=True))
         assert changed == on
     assert ("beta_td_loss_1" in m and "beta_td_loss_2" in m) == on
+
+
+def test_segment_labels_by_hand():
+    g = 0.5
+    # only options 1..level act: the paper's labels of the whole episode
+    idx, y = segment_labels([0, 0, 0, 0], True, 1, g)
+    np.testing.assert_array_equal(idx, [0, 1, 2, 3])
+    np.testing.assert_allclose(y, bce_labels(4, True, g))
+    # option 1 for 6 steps, then option 2 to a failure: option 1 alone did not fail before step 6, so steps t with
+    # 0.5^(6 - t) <= 0.1 (t <= 2) are known negatives; steps 3-5 (labels up to 0.5) are unknown; option 2's are not
+    # beta_1's
+    idx, y = segment_labels([0] * 6 + [1, 1], True, 1, g)
+    np.testing.assert_array_equal(idx, [0, 1, 2])
+    np.testing.assert_array_equal(y, [0, 0, 0])
+    # option 2 hands back to option 1, which fails: exact labels of option 1 alone from the hand-back on
+    idx, y = segment_labels([0, 0, 1, 0, 0], True, 1, g)
+    np.testing.assert_array_equal(idx, [3, 4])
+    np.testing.assert_allclose(y, [0.5, 1.0])
+    # for beta_{1..2} the same episode is a rollout of options 1..2 alone
+    idx, y = segment_labels([0, 0, 1, 0, 0], True, 2, g)
+    np.testing.assert_allclose(y, bce_labels(5, True, g))
+    # an unfailed end: zeros, or left out with bce_success_label="drop"
+    assert segment_labels([2, 0, 0], False, 1, g)[1].tolist() == [0.0, 0.0]
+    assert len(segment_labels([2, 0, 0], False, 1, g, drop_unfailed_end=True)[0]) == 0
+    assert len(segment_labels([2, 2], True, 1, g)[0]) == 0
+
+
+def test_refit_earlier_betas_changes_only_earlier_betas():
+    torch.manual_seed(0)
+    agent = _agent_with_frozen_options(3, bce_rollout_transitions=60, bce_steps=5)
+    agent.current.freeze()
+    betas = [[p.clone() for p in o.beta.parameters()] for o in agent.options]
+    policies = [[p.clone() for p in o.learner.parameters()] for o in agent.options]
+    stats = agent.refit_earlier_betas()
+    assert set(stats) == {"refit_beta_1", "refit_beta_2"}
+    for level in (1, 2):
+        assert stats[f"refit_beta_{level}"]["states"] >= 60  # its own rollouts (D), plus the later options' labels
+    for i, o in enumerate(agent.options):
+        changed = any(not torch.equal(p, q) for p, q in zip(betas[i], o.beta.parameters(), strict=True))
+        assert changed == (i < 2), i
+        assert all(torch.equal(p, q) for p, q in zip(policies[i], o.learner.parameters(), strict=True))

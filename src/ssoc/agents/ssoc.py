@@ -169,6 +169,47 @@ def bce_labels(length: int, failed: bool, gamma_beta: float) -> np.ndarray:
     return (gamma_beta ** (length - 1 - t)).astype(np.float32)
 
 
+KNOWN_NEGATIVE = 0.1  # segment_labels: a state counts as a known negative (label 0) once its label is below this
+
+
+def segment_labels(
+    options: list[int], failed: bool, level: int, gamma_beta: float, drop_unfailed_end: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """The labels of beta_{1..level} that a rollout of *more* options still determines (``refit_earlier_betas``).
+
+    ``options``: the 0-based option acting at each step of one episode; ``failed``: it ended in failure. Where
+    options 1..level act (index < level), they act exactly as options 1..level alone would (the bottom-up rule
+    picks among them the same way). A run of such steps that lasts to the episode's end has the exact labels of a
+    rollout of options 1..level (:func:`bce_labels`). A run cut by a hand-over to a later option at step t1 tells
+    only that options 1..level did not fail before t1: the label at t is at most gamma_beta^(t1 - t), so a state
+    with gamma_beta^(t1 - t) <= KNOWN_NEGATIVE is a known negative (label 0) and nearer ones are left out.
+    ``drop_unfailed_end``: leave out a run that ends with an unfailed episode (``bce_success_label="drop"``).
+    Returns (step indices, labels). With only options 1..level acting it gives the paper's labels of the episode.
+    """
+    idx: list[np.ndarray] = []
+    ys: list[np.ndarray] = []
+    T, t = len(options), 0
+    while t < T:
+        if options[t] >= level:
+            t += 1
+            continue
+        t0 = t
+        while t < T and options[t] < level:
+            t += 1
+        steps = np.arange(t0, t)
+        if t == T:  # runs to the episode's end: exact labels
+            if failed or not drop_unfailed_end:
+                idx.append(steps)
+                ys.append(bce_labels(T, failed, gamma_beta)[t0:])
+        else:  # cut at t by a hand-over: known negatives only
+            keep = gamma_beta ** (t - steps) <= KNOWN_NEGATIVE
+            idx.append(steps[keep])
+            ys.append(np.zeros(int(keep.sum()), np.float32))
+    if not idx:
+        return np.zeros(0, np.int64), np.zeros(0, np.float32)
+    return np.concatenate(idx).astype(np.int64), np.concatenate(ys).astype(np.float32)
+
+
 def termination_accuracy(prob: np.ndarray, labels: np.ndarray, threshold: float = 0.5) -> dict[str, float]:
     """Accuracy of beta~ = (prob > threshold) against y >= threshold, plain and balanced (the mean of the
     accuracies on termination and on non-termination states: the held-out rollouts are mostly one class)."""
@@ -678,9 +719,9 @@ class SSOCAgent:
             self._rollout_env = make_env(self.cfg.env, self.cfg.frame_stack, self.cfg.env_kwargs)
         return self._rollout_env
 
-    def rollout(self, max_transitions: int) -> list[dict]:
-        """Episodes with options 1..k (Algorithm 2, by the run's action rule ``eval_deterministic``, the one that
-        evaluation uses) until ``max_transitions`` are in."""
+    def rollout(self, max_transitions: int, n: int | None = None) -> list[dict]:
+        """Episodes with options 1..n (default: all k; Algorithm 2, by the run's action rule
+        ``eval_deterministic``, the one that evaluation uses) until ``max_transitions`` are in."""
         env = self._env()
         det = self.cfg.eval_deterministic
         episodes, total = [], 0
@@ -693,7 +734,7 @@ class SSOCAgent:
                     a = self.options[active].learner.act(obs, deterministic=det)
                     i = active
                 else:
-                    a, i, _ = self.execute(obs, deterministic=det, env=env, need_flag=False)
+                    a, i, _ = self.execute(obs, n=n, deterministic=det, env=env, need_flag=False)
                 run = run + 1 if i == active else 1
                 active = i
                 obs_l.append(obs)
@@ -746,12 +787,9 @@ class SSOCAgent:
         obs, acts, y = self._dataset(self.rollout(max(self.cfg.bce_rollout_transitions // 4, 50)))
         return self._accuracy(self.current, obs, acts, y)
 
-    def refit_beta(self) -> dict[str, Any]:
-        """Refit beta_{1..k} by binary cross-entropy on labelled rollouts (eq. bce_loss), balanced batches."""
-        cfg, opt = self.cfg, self.current
-        obs, acts, y = self._dataset(self.rollout(cfg.bce_rollout_transitions))
-        held = self._dataset(self.rollout(max(cfg.bce_rollout_transitions // 4, 50)))
-        before = self._accuracy(opt, *held)
+    def _bce_fit(self, opt: Option, obs: list, acts: np.ndarray, y: np.ndarray) -> list[float]:
+        """eq. (bce_loss) on (obs, acts, y), balanced batches, a fresh optimizer; the target net follows."""
+        cfg = self.cfg
         opt.beta.requires_grad_(True).train()
         optim = make_adam(opt.beta.parameters(), lr=cfg.lr)
         losses = []
@@ -765,6 +803,15 @@ class SSOCAgent:
             losses.append(float(loss.detach()))
         opt.beta.requires_grad_(False).eval()
         opt.beta_target.load_state_dict(opt.beta.state_dict())
+        return losses
+
+    def refit_beta(self) -> dict[str, Any]:
+        """Refit beta_{1..k} by binary cross-entropy on labelled rollouts (eq. bce_loss), balanced batches."""
+        cfg, opt = self.cfg, self.current
+        obs, acts, y = self._dataset(self.rollout(cfg.bce_rollout_transitions))
+        held = self._dataset(self.rollout(max(cfg.bce_rollout_transitions // 4, 50)))
+        before = self._accuracy(opt, *held)
+        losses = self._bce_fit(opt, obs, acts, y)
         after = self._accuracy(opt, *held)
         return {
             "bce_refit": "done",
@@ -776,6 +823,50 @@ class SSOCAgent:
             "heldout_beta_balanced_accuracy_before": before["beta_balanced_accuracy"],
             "heldout_beta_balanced_accuracy": after["beta_balanced_accuracy"],
         }
+
+    def _segment_dataset(self, episodes: list[dict], level: int) -> tuple[list, np.ndarray, np.ndarray]:
+        """:func:`segment_labels` of beta_{1..level} over rollouts of options 1..k (at most buffer D's size)."""
+        obs, acts, ys = [], [], []
+        for ep in episodes:
+            drop = ep["truncated"] and self.cfg.bce_success_label == "drop"
+            idx, y = segment_labels(ep["options"], ep["failed"], level, self.cfg.gamma_beta, drop)
+            obs += [ep["obs"][t] for t in idx]
+            acts += [ep["actions"][t] for t in idx]
+            ys.append(y)
+        cap = self.cfg.bce_rollout_transitions
+        y = np.concatenate(ys) if ys else np.zeros(0, np.float32)
+        return obs[-cap:], np.asarray(acts[-cap:]), y[-cap:]
+
+    def refit_earlier_betas(self) -> dict[str, Any]:
+        """``refit_earlier_betas``: refit every beta_{1..i}, i < k, by BCE on the paper's data (rollouts of
+        options 1..i) joined with the labels that rollouts of all k options still determine
+        (:func:`segment_labels`): the states the later options bring it to. Held out: those labels on fresh
+        rollouts of the k options, where beta_{1..i} is asked at execution."""
+        cfg = self.cfg
+        n = cfg.bce_rollout_transitions
+        shared = self.rollout(n)
+        held_eps = self.rollout(max(n // 4, 50))
+        out: dict[str, Any] = {}
+        for level in range(1, self.k):
+            opt = self.options[level - 1]
+            own = self._dataset(self.rollout(n, level))
+            seg = self._segment_dataset(shared, level)
+            obs, acts, y = own
+            if len(seg[2]):
+                obs, acts, y = obs + seg[0], np.concatenate([acts, seg[1]]), np.concatenate([y, seg[2]])
+            held = self._segment_dataset(held_eps, level)
+            before = self._accuracy(opt, *held)
+            self._bce_fit(opt, obs, acts, y)
+            after = self._accuracy(opt, *held)
+            out[f"refit_beta_{level}"] = {
+                "states": int(len(y)),
+                "from_later_options": int(len(seg[2])),
+                "positive_fraction_from_later": float((seg[2] >= cfg.beta_threshold).mean()) if len(seg[2]) else 0.0,
+                "heldout_states": int(len(held[2])),
+                "heldout_balanced_accuracy_before": before["beta_balanced_accuracy"],
+                "heldout_balanced_accuracy": after["beta_balanced_accuracy"],
+            }
+        return out
 
     # ------------------------------------------------------------------ logging
     def episode_info(self) -> dict[str, float]:
