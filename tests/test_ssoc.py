@@ -554,3 +554,19 @@ def test_refit_earlier_betas_changes_only_earlier_betas():
         changed = any(not torch.equal(p, q) for p, q in zip(betas[i], o.beta.parameters(), strict=True))
         assert changed == (i < 2), i
         assert all(torch.equal(p, q) for p, q in zip(policies[i], o.learner.parameters(), strict=True))
+
+
+def test_refit_earlier_betas_runs_when_an_option_ends():
+    agent = _agent_with_frozen_options(2, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True)
+    calls = []
+    original = agent.refit_earlier_betas
+    agent.refit_earlier_betas = lambda: (calls.append(agent.k), original())[1]
+    agent.stop_reason = "step_budget"
+    agent._finish_option()  # option 2 ends: beta_1 is refit, then beta_{1,2}
+    assert calls == [2]
+    assert set(agent.history[-1]["earlier_betas"]) == {"refit_beta_1"}
+    assert agent.history[-1]["bce_refit"] == "done"
+    plain = _agent_with_frozen_options(2, bce_rollout_transitions=40, bce_steps=3)
+    plain.stop_reason = "step_budget"
+    plain._finish_option()
+    assert "earlier_betas" not in plain.history[-1]

@@ -701,6 +701,8 @@ class SSOCAgent:
             }
         )
         opt.freeze()
+        if self.k > 1 and self.cfg.refit_earlier_betas:
+            opt.stats["earlier_betas"] = self.refit_earlier_betas()  # first: option k's rollouts then use them
         if self.k > 1 or self.cfg.refit_first_beta:
             opt.stats.update(self.refit_beta())
         else:
