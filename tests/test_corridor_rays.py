@@ -505,6 +505,16 @@ def test_rays_presets_and_a_tiny_training_run(tmp_path):
         changed = {k for k in a if a[k] != b[k]}
         assert changed <= {"refit_first_beta", "bce_rollout_transitions", "steps"}
         assert b["refit_first_beta"] and b["bce_rollout_transitions"] == 5000
+    # the earlier betas retrained: the d5000 settings plus 2000 BCE steps and the two earlier-beta choices
+    for base, new in [
+        ("corridor-rays-random-d5000", "corridor-rays-random-earlier-betas"),
+        ("corridor-d5000", "corridor-earlier-betas"),
+    ]:
+        a, b = build_config(base).to_dict(), build_config(new).to_dict()
+        changed = {k for k in a if a[k] != b[k]}
+        assert changed <= {"bce_steps", "earlier_beta_td", "refit_earlier_betas", "steps", "option_max_steps"}
+        assert b["earlier_beta_td"] and b["refit_earlier_betas"] and b["bce_steps"] == 2000
+        assert b["option_max_steps"] >= b["steps"] or new.startswith("corridor-rays")
     tiny = dict(steps=120, learning_starts=40, batch_size=8, hidden=(16,), mlp_hidden=(16,), eval_every=0)
     tiny.update(eval_episodes=1, checkpoint_every=120, log_every=60, threads=1, option_max_steps=60)
     tiny.update(bce_rollout_transitions=60, bce_steps=5)

@@ -55,6 +55,10 @@ _CORRIDOR_RAYS_RANDOM: dict[str, Any] = {
 # by BCE on a buffer D of 5000 rollout transitions instead of the paper's 1000. On the rays random mazes the options
 # then added up in 2 of the 4 seeds that can show it (3.6x, 5.6x), as without it; with --set bce_steps=2000 in 3.
 _COMPOSING: dict[str, Any] = {"refit_first_beta": True, "bce_rollout_transitions": 5000}
+# Beyond the paper (results.md "Which classifier costs the length"): the buffer D above with 2000 BCE steps, and the
+# earlier nested betas keep learning the states the later options bring (earlier_beta_td, refit_earlier_betas). On
+# the rays random mazes the options then added up in all 4 seeds that can show it (2.4-6.4x), option 3 unfinished.
+_EARLIER_BETAS: dict[str, Any] = {**_COMPOSING, "bce_steps": 2000, "earlier_beta_td": True, "refit_earlier_betas": True}
 # What turns a pixel corridor preset into its range-finder version (with env set to the ...Rays-v0 id).
 CORRIDOR_RAYS_OVERRIDES: dict[str, Any] = {
     k: _CORRIDOR_RAYS[k] for k in ("frame_stack", "encoder", "mlp_hidden", "eval_every")
@@ -98,6 +102,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     "corridor": {**_CORRIDOR, "steps": 300_000},
     # the paper's corridor with the larger buffer D (above); steps: room for 3 options by the alpha_min rule alone
     "corridor-d5000": {**_CORRIDOR, **_COMPOSING, "steps": 1_000_000},
+    # the same with the earlier betas retrained (above), stopped by the paper's alpha_min rule alone
+    "corridor-earlier-betas": {**_CORRIDOR, **_EARLIER_BETAS, "steps": 3_000_000, "option_max_steps": 3_000_000},
     "corridor-4": {**_CORRIDOR, "max_options": 4, "steps": 400_000},
     "corridor-4-no-plus-one": {**_CORRIDOR, "max_options": 4, "steps": 400_000, "inter_option_reward": False},
     # Table II - colour corridor
@@ -151,6 +157,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     "corridor-rays-random": {**_CORRIDOR_RAYS_RANDOM},
     "corridor-rays-random-sac": {**_CORRIDOR_RAYS_RANDOM, "algo": "sac"},
     "corridor-rays-random-d5000": {**_CORRIDOR_RAYS_RANDOM, **_COMPOSING},
+    "corridor-rays-random-earlier-betas": {**_CORRIDOR_RAYS_RANDOM, **_EARLIER_BETAS},
     # --- External testbeds (optional extras; see docs/envs.md) ---
     # Table III - Atari River Raid: Nature-DQN CNN, discrete SAC, only the last 25 steps of each episode kept.
     "riverraid": {**_RIVERRAID, "max_options": 2, "steps": 400_000},
