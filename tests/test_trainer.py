@@ -1,5 +1,7 @@
 import csv
 import json
+import os
+import signal
 
 import numpy as np
 import pytest
@@ -7,9 +9,10 @@ import torch
 
 from conftest import tiny_config
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic
+from ssoc.cli import main as cli_main
 from ssoc.config import RunConfig
 from ssoc.envs.factory import make_env
-from ssoc.errors import NonFiniteError
+from ssoc.errors import NonFiniteError, TrainingStopped
 from ssoc.trainer import Trainer, evaluate, finite_action, first_nonfinite_tensor, guarded_metric, load_agent
 
 
@@ -328,3 +331,41 @@ def test_trainer_refuses_to_resume_with_another_fixed_setting(tmp_path):
     with pytest.raises(ConfigError, match=r"a resumed run cannot change gamma, hidden; only bce_steps, "):
         Trainer(replace(cfg, gamma=0.9, hidden=(32,), lr=1e-3), tmp_path / "run", resume=True, progress=False)
     assert {p: p.read_bytes() for p in sorted((tmp_path / "run").rglob("*")) if p.is_file()} == before
+
+
+def test_sigterm_checkpoints_at_the_episode_end_and_resumes_exactly(tmp_path):
+    full, _ = run(tmp_path, "full")
+    cfg = tiny_config()
+    t = Trainer(cfg, tmp_path / "cut", progress=False)
+    observe = t.agent.observe
+
+    def observe_then_signal(*a, **kw):
+        if t.step == 120:  # the 121st transition: SIGTERM arrives mid-episode
+            os.kill(os.getpid(), signal.SIGTERM)
+        return observe(*a, **kw)
+
+    t.agent.observe = observe_then_signal
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(TrainingStopped) as stopped:
+        t.train()
+    assert signal.getsignal(signal.SIGTERM) is before  # the trainer's handler is gone again
+    t.close()
+    ck = load_checkpoint(tmp_path / "cut" / "checkpoint.pt")
+    assert ck["step"] == stopped.value.step > 120  # the end of the episode the signal came in
+    rows = list(csv.DictReader((tmp_path / "cut" / "episodes.csv").open()))
+    assert int(rows[-1]["step"]) == ck["step"]  # that episode finished and was logged
+    resumed = Trainer(cfg, tmp_path / "cut", resume=True, progress=False)
+    resumed.train()
+    resumed.close()
+    for x, y in zip(params(full), params(resumed), strict=True):
+        assert torch.equal(x, y)
+
+
+def test_cli_exit_code_after_sigterm(tmp_path, monkeypatch, capsys):
+    def stopped(self, stop_after=None):
+        raise TrainingStopped(42)
+
+    monkeypatch.setattr(Trainer, "train", stopped)
+    code = cli_main(["train", "--preset", "pendulum", "--steps", "100", "--out", str(tmp_path / "r"), "--no-progress"])
+    assert code == 143
+    assert "stopped by SIGTERM at step 42" in capsys.readouterr().err

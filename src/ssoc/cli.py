@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from ssoc.errors import NonFiniteError, UserError
+from ssoc.errors import NonFiniteError, TrainingStopped, UserError
 
 
 def _add_train(sub: argparse._SubParsersAction) -> None:
@@ -384,6 +384,9 @@ def main(argv: list[str] | None = None) -> int:
     except NonFiniteError as e:  # the run's last checkpoint is the last good state
         print(f"ssoc {args.command}: error: {e}", file=sys.stderr)
         return 3
+    except TrainingStopped as e:
+        print(f"ssoc {args.command}: {e}; continue with `ssoc train --resume RUN_DIR`", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(
             "interrupted: the last checkpoint stands; continue with `ssoc train --resume RUN_DIR`",

@@ -1,4 +1,5 @@
-"""Errors the CLI reports on one line: bad user input (exit code 2) and a diverged run (exit code 3)."""
+"""Errors the CLI reports on one line: bad user input (exit code 2), a diverged run (exit code 3) and a run
+stopped by SIGTERM (exit code 143, the shell's code for it)."""
 
 
 class UserError(ValueError):
@@ -8,3 +9,12 @@ class UserError(ValueError):
 class NonFiniteError(RuntimeError):
     """Training met a non-finite loss, reward, action or parameter and stopped before checkpointing it: the CLI
     exits with code 3 and the run's last checkpoint is the last good state."""
+
+
+class TrainingStopped(RuntimeError):
+    """Training received SIGTERM and stopped at the next episode boundary after writing a checkpoint there: the
+    run continues exactly with ``ssoc train --resume RUN_DIR``."""
+
+    def __init__(self, step: int) -> None:
+        super().__init__(f"stopped by SIGTERM at step {step}, checkpoint written")
+        self.step = step

@@ -15,6 +15,9 @@ inf action, reward or loss (the metrics agents return are host floats, so this a
 checkpoint is written only from finite parameters (checked once per checkpoint): the last checkpoint stays the
 last good state, and the logs keep everything logged before the failure.
 
+SIGTERM (a scheduler's or a machine's shutdown): the loop finishes the episode it is in, writes a checkpoint there
+and raises :class:`ssoc.errors.TrainingStopped` (CLI exit code 143); a second SIGTERM is the default one again.
+
 Exact resume: checkpoints are taken only at episode boundaries, and every training episode is reset with a
 seed drawn from the trainer's own generator, so a run resumed from its last checkpoint replays the same
 episodes and reaches bit-identical parameters (on the same device) as one that was never interrupted.
@@ -30,7 +33,9 @@ import csv
 import json
 import math
 import random
+import signal
 import sys
+import threading
 import time
 import typing
 from collections import defaultdict
@@ -47,7 +52,7 @@ from ssoc.allocator import tune_allocator
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic, write_json_atomic
 from ssoc.config import LEGACY_VALUES, ConfigError, RunConfig, field_names, resume_changes, validate_config
 from ssoc.envs.factory import make_env
-from ssoc.errors import NonFiniteError, UserError
+from ssoc.errors import NonFiniteError, TrainingStopped, UserError
 from ssoc.runinfo import run_info
 
 CHECKPOINT_FORMAT = 1
@@ -390,10 +395,11 @@ class Trainer:
 
         ``stop_after`` ends the loop after that many steps of this call without a final checkpoint, as an
         interruption would (used by the resume tests). A non-finite action, reward or loss raises
-        :class:`NonFiniteError` with no checkpoint written after it; the logs are flushed and closed."""
+        :class:`NonFiniteError` with no checkpoint written after it; SIGTERM raises :class:`TrainingStopped` after a
+        checkpoint at the end of the episode it came in. Either way the logs are flushed and closed."""
         try:
             return self._train(stop_after)
-        except NonFiniteError:
+        except (NonFiniteError, TrainingStopped):
             self.logger.close()  # scalars.csv and TensorBoard keep what was logged up to the failure
             raise
 
@@ -408,6 +414,15 @@ class Trainer:
         start, steps_this_call = time.perf_counter(), 0
         wall0 = self.wall_time
         last_ep: dict[str, Any] = {}
+        stop = threading.Event()
+        prev_handler = None
+        if threading.current_thread() is threading.main_thread():
+
+            def on_sigterm(signum: int, frame: Any) -> None:  # noqa: ARG001
+                stop.set()  # checkpoint at the episode's end; a second SIGTERM ends the process at once
+                signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+            prev_handler = signal.signal(signal.SIGTERM, on_sigterm)
         try:
             while self.step < cfg.steps and not self.agent.finished:
                 obs, _ = self.env.reset(seed=int(self.rng.integers(2**31 - 1)))
@@ -466,7 +481,13 @@ class Trainer:
                 if done and self.step - self.last_checkpoint >= cfg.checkpoint_every:
                     self.save()
                     self.logger.flush()
+                if done and stop.is_set() and self.step < cfg.steps and not self.agent.finished:
+                    self.save()
+                    self.logger.flush()
+                    raise TrainingStopped(self.step)
         finally:
+            if prev_handler is not None:
+                signal.signal(signal.SIGTERM, prev_handler)
             if bar is not None:
                 bar.close()
         self.wall_time = wall0 + time.perf_counter() - start
