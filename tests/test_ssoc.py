@@ -558,6 +558,7 @@ def test_refit_earlier_betas_changes_only_earlier_betas():
 
 def test_refit_earlier_betas_runs_when_an_option_ends():
     agent = _agent_with_frozen_options(2, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True)
+    agent.cfg = dataclasses.replace(agent.cfg, max_options=3)  # option 2 is not the last one
     calls = []
     original = agent.refit_earlier_betas
     agent.refit_earlier_betas = lambda: (calls.append(agent.k), original())[1]
@@ -570,3 +571,8 @@ def test_refit_earlier_betas_runs_when_an_option_ends():
     plain.stop_reason = "step_budget"
     plain._finish_option()
     assert "earlier_betas" not in plain.history[-1]
+    # after the last option no refit: it would hand the last option states it never trained in
+    last = _agent_with_frozen_options(2, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True)
+    last.stop_reason = "step_budget"
+    last._finish_option()
+    assert last.finished and "earlier_betas" not in last.history[-1]

@@ -701,8 +701,10 @@ class SSOCAgent:
             }
         )
         opt.freeze()
-        if self.k > 1 and self.cfg.refit_earlier_betas:
-            opt.stats["earlier_betas"] = self.refit_earlier_betas()  # first: option k's rollouts then use them
+        if 1 < self.k < self.cfg.max_options and self.cfg.refit_earlier_betas:
+            # first, so that beta_{1..k}'s rollouts use them; not after the last option, which would then be handed
+            # states it never trained in (no later option trains in the moved partition)
+            opt.stats["earlier_betas"] = self.refit_earlier_betas()
         if self.k > 1 or self.cfg.refit_first_beta:
             opt.stats.update(self.refit_beta())
         else:
