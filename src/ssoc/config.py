@@ -83,8 +83,8 @@ class RunConfig:
     # the combined policy's transitions while option k trains, a_{t+1} picked by options 1..i: they learn the
     # states the later options bring (False: frozen with their option, the paper)
     earlier_beta_td: bool = False
-    # When option k is done, refit every beta_{1..i}, i < k, by BCE on its own rollouts plus the labels that the k
-    # options' rollouts still determine (SSOCAgent.refit_earlier_betas), before beta_{1..k}'s own refit
+    # When option k is done (not the last one), refit every beta_{1..i}, i < k, by BCE on its own rollouts plus the
+    # labels that the k options' rollouts still determine (SSOCAgent.refit_earlier_betas), before beta_{1..k}'s refit
     refit_earlier_betas: bool = False
     refit_first_beta: bool = False  # the corridor paper setting does not refit option 1's beta
     bce_rollout_transitions: int = 1000  # buffer D of Algorithm 1 (paper: at most 1000)
