@@ -772,8 +772,7 @@ class SSOCAgent:
         return obs_to_tensors(batch, self.observation_space, self.device)
 
     def _beta_input_action(self, acts: np.ndarray, idx: np.ndarray, opt: Option) -> torch.Tensor:
-        a = torch.as_tensor(acts[idx], device=self.device)
-        return a.long() if self.discrete else opt.learner.to_unit_action(a.float().view(len(idx), -1))
+        return self._unit(opt, torch.as_tensor(acts[idx], device=self.device))
 
     @torch.no_grad()
     def _accuracy(self, opt: Option, obs: list, acts: np.ndarray, y: np.ndarray) -> dict[str, float]:
