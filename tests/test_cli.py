@@ -287,3 +287,18 @@ def test_resume_refuses_bad_or_unresumable_settings_and_leaves_the_run_alone(tmp
     assert allowed == sorted(RESUMABLE_FIELDS)  # the message names every allowed field
     assert {"lr", "steps", "threads", "device", "eval_every", "eval_episodes", "checkpoint_every", "log_every",
             "video_fps"} <= set(allowed)  # fmt: skip
+
+
+def test_train_into_a_run_directory_in_use_exits_2_with_one_line(tmp_path, capsys):
+    from ssoc.checkpoint import RunDirLock
+
+    out = tmp_path / "run"
+    assert main(["train", "--preset", "pendulum", "--steps", "30", "--out", str(out), *TINY]) == 0
+    capsys.readouterr()
+    lock = RunDirLock(out).acquire()
+    try:
+        assert main(["train", "--resume", str(out), "--steps", "60", "--no-progress"]) == 2
+    finally:
+        lock.release()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is in use by another training process" in err[0], err

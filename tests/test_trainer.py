@@ -369,3 +369,44 @@ def test_cli_exit_code_after_sigterm(tmp_path, monkeypatch, capsys):
     code = cli_main(["train", "--preset", "pendulum", "--steps", "100", "--out", str(tmp_path / "r"), "--no-progress"])
     assert code == 143
     assert "stopped by SIGTERM at step 42" in capsys.readouterr().err
+
+
+def test_a_run_directory_in_use_is_refused_and_left_alone(tmp_path):
+    """Two processes in one run directory would overwrite each other's checkpoint and logs: while one trains
+    there (holds the directory's lock), a resume or a new run into it is refused with nothing written."""
+    from ssoc.checkpoint import RunDirBusy, RunDirLock
+
+    cfg = tiny_config(steps=60)
+    run = tmp_path / "run"
+    t = Trainer(cfg, run, progress=False)
+    t.train()
+    t.close()  # releases the lock: a resume may take it
+    holder = RunDirLock(run).acquire()  # stands for another live training process
+    before = {p: p.read_bytes() for p in sorted(run.rglob("*")) if p.is_file()}
+    with pytest.raises(RunDirBusy, match=rf"{run} is in use by another training process \(pid {os.getpid()}\)"):
+        Trainer(cfg, run, resume=True, progress=False)
+    assert {p: p.read_bytes() for p in sorted(run.rglob("*")) if p.is_file()} == before
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    other = RunDirLock(fresh).acquire()
+    with pytest.raises(RunDirBusy):
+        Trainer(cfg, fresh, progress=False)
+    assert not (fresh / "config.json").exists()
+    holder.release()
+    other.release()
+    t = Trainer(cfg, run, resume=True, progress=False)  # free again
+    with pytest.raises(RunDirBusy):
+        RunDirLock(run).acquire()  # and now this trainer holds it
+    t.close()
+
+
+def test_the_run_directory_lock_dies_with_its_process(tmp_path):
+    """A killed run leaves no stale lock: the kernel drops a flock when its holder exits."""
+    import subprocess
+    import sys
+
+    from ssoc.checkpoint import RunDirLock
+
+    code = "import os, sys; from ssoc.checkpoint import RunDirLock; RunDirLock(sys.argv[1]).acquire(); os._exit(9)"
+    assert subprocess.run([sys.executable, "-c", code, str(tmp_path)]).returncode == 9
+    RunDirLock(tmp_path).acquire().release()

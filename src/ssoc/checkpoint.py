@@ -59,3 +59,48 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     if not isinstance(obj, dict) or "format" not in obj:
         raise CheckpointError(f"{path} is not an ssoc checkpoint")
     return obj
+
+
+class RunDirBusy(UserError):
+    """Another live process trains in the run directory: the CLI exits with code 2 and nothing is written."""
+
+
+class RunDirLock:
+    """An exclusive lock on a run directory (``flock`` on ``RUN_DIR/.lock``) held while a process trains there.
+
+    Two processes training in one directory would overwrite each other's checkpoint, and a resume replaces the
+    CSV logs that the other process still appends to. The kernel drops the lock when its holder exits, however it
+    exits, so a crashed or killed run never leaves a stale lock behind. Where ``fcntl`` does not exist (Windows)
+    this is a no-op."""
+
+    def __init__(self, run_dir: str | os.PathLike) -> None:
+        self.path = Path(run_dir) / ".lock"
+        self._file: Any = None
+
+    def acquire(self) -> RunDirLock:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return self
+        f = open(self.path, "a+")  # noqa: SIM115 - held open for the lock's lifetime
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.seek(0)
+            holder = f.read().strip() or "unknown"
+            f.close()
+            raise RunDirBusy(
+                f"{self.path.parent} is in use by another training process (pid {holder}); wait for it to end, "
+                "or stop it first (SIGTERM checkpoints at the end of its episode)"
+            ) from None
+        f.seek(0)
+        f.truncate()
+        f.write(str(os.getpid()))
+        f.flush()
+        self._file = f
+        return self
+
+    def release(self) -> None:
+        if self._file is not None:
+            self._file.close()  # closing the descriptor drops the flock
+            self._file = None

@@ -49,7 +49,7 @@ import torch
 from ssoc.agents import make_agent
 from ssoc.agents.base import Agent, set_learning_rate
 from ssoc.allocator import tune_allocator
-from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic, write_json_atomic
+from ssoc.checkpoint import CheckpointError, RunDirLock, load_checkpoint, save_atomic, write_json_atomic
 from ssoc.config import LEGACY_VALUES, ConfigError, RunConfig, field_names, resume_changes, validate_config
 from ssoc.envs.factory import make_env
 from ssoc.errors import NonFiniteError, TrainingStopped, UserError
@@ -312,7 +312,9 @@ class Trainer:
         self.ckpt_path = self.run_dir / "checkpoint.pt"
         self._eval_env: gym.Env | None = None
         resume_step = None
+        self._lock = RunDirLock(self.run_dir)
         if resume:
+            self._lock.acquire()  # before the checkpoint is read: another live process may be about to replace it
             self._load(load_checkpoint(self.ckpt_path, cfg.device))
             resume_step = self.step
             self._record_resume()
@@ -320,6 +322,7 @@ class Trainer:
             if self.ckpt_path.exists():
                 raise UserError(f"{self.run_dir} already holds a run: use --resume, or another --out")
             self.run_dir.mkdir(parents=True, exist_ok=True)
+            self._lock.acquire()
             write_json_atomic(self.run_dir / "config.json", {"config": cfg.to_dict(), "seed": cfg.seed, **run_info()})
         extra = list(self.agent.episode_info().keys())
         self.logger = RunLogger(self.run_dir, resume_step, extra)
@@ -522,6 +525,7 @@ class Trainer:
 
     def close(self) -> None:
         self.logger.close()  # already closed after a finished or diverged run; not after an interruption
+        self._lock.release()
         self.env.close()
         if self._eval_env is not None:
             self._eval_env.close()

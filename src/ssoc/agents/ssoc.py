@@ -760,7 +760,11 @@ class SSOCAgent:
             obs += ep["obs"]
             acts += ep["actions"]
             ys.append(bce_labels(len(ep["obs"]), ep["failed"], self.cfg.gamma_beta))
-        cap = self.cfg.bce_rollout_transitions  # buffer D holds at most this many (the newest)
+        return self._buffer_d(obs, acts, ys)
+
+    def _buffer_d(self, obs: list, acts: list, ys: list[np.ndarray]) -> tuple[list, np.ndarray, np.ndarray]:
+        """Buffer D: the newest ``bce_rollout_transitions`` labelled transitions at most."""
+        cap = self.cfg.bce_rollout_transitions
         y = np.concatenate(ys) if ys else np.zeros(0, np.float32)
         return obs[-cap:], np.asarray(acts[-cap:]), y[-cap:]
 
@@ -836,9 +840,7 @@ class SSOCAgent:
             obs += [ep["obs"][t] for t in idx]
             acts += [ep["actions"][t] for t in idx]
             ys.append(y)
-        cap = self.cfg.bce_rollout_transitions
-        y = np.concatenate(ys) if ys else np.zeros(0, np.float32)
-        return obs[-cap:], np.asarray(acts[-cap:]), y[-cap:]
+        return self._buffer_d(obs, acts, ys)
 
     def refit_earlier_betas(self) -> dict[str, Any]:
         """``refit_earlier_betas``: refit every beta_{1..i}, i < k, by BCE on the paper's data (rollouts of
