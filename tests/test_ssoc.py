@@ -562,17 +562,48 @@ def test_refit_earlier_betas_runs_when_an_option_ends():
     calls = []
     original = agent.refit_earlier_betas
     agent.refit_earlier_betas = lambda: (calls.append(agent.k), original())[1]
-    agent.stop_reason = "step_budget"
+    agent.stop_reason, agent.option_updates = "step_budget", 5  # trained a little: kept
     agent._finish_option()  # option 2 ends: beta_1 is refit, then beta_{1,2}
     assert calls == [2]
     assert set(agent.history[-1]["earlier_betas"]) == {"refit_beta_1"}
     assert agent.history[-1]["bce_refit"] == "done"
     plain = _agent_with_frozen_options(2, bce_rollout_transitions=40, bce_steps=3)
-    plain.stop_reason = "step_budget"
+    plain.stop_reason, plain.option_updates = "step_budget", 5
     plain._finish_option()
     assert "earlier_betas" not in plain.history[-1]
     # after the last option no refit: it would hand the last option states it never trained in
     last = _agent_with_frozen_options(2, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True)
-    last.stop_reason = "step_budget"
+    last.stop_reason, last.option_updates = "step_budget", 5
     last._finish_option()
     assert last.finished and "earlier_betas" not in last.history[-1]
+
+
+@pytest.mark.parametrize("discard", [True, False])
+def test_an_option_that_never_updated_is_discarded(discard, tmp_path):
+    """Option 3 ends by the step budget without an update: by default the run ends with options 1..2 (no
+    refit, no rollouts), and a checkpoint of that run loads with two options; with the flag off it is kept."""
+    agent = _agent_with_frozen_options(3, bce_rollout_transitions=40, bce_steps=3, discard_untrained_options=discard)
+    first_two = [o.learner for o in agent.options[:2]]
+    rollouts = []
+    original = agent.rollout
+    agent.rollout = lambda *a, **kw: (rollouts.append(a), original(*a, **kw))[1]
+    agent.stop_reason, agent.option_steps = "step_budget", agent.cfg.option_max_steps
+    agent._finish_option()
+    assert agent.finished
+    assert agent.history[-1]["option"] == 3 and agent.history[-1]["updates"] == 0
+    if discard:
+        assert agent.k == 2 and [o.learner for o in agent.options] == first_two
+        assert agent.history[-1]["discarded"].startswith("no update") and rollouts == []
+        _, i, _ = agent.execute(np.array([0.1, 0.5], np.float32), deterministic=True, need_flag=False)
+        assert i in (0, 1)
+        again = _agent_with_frozen_options(1, bce_rollout_transitions=40, discard_untrained_options=discard)
+        again.cfg = agent.cfg
+        again.load_state_dict(agent.state_dict())
+        assert again.k == 2 and again.finished and again.history == agent.history
+    else:
+        assert agent.k == 3 and "discarded" not in agent.history[-1] and rollouts
+    # an option with an update is kept whatever the flag
+    kept = _agent_with_frozen_options(3, bce_rollout_transitions=40, bce_steps=3)
+    kept.stop_reason, kept.option_updates = "step_budget", 1
+    kept._finish_option()
+    assert kept.k == 3 and "discarded" not in kept.history[-1]

@@ -87,6 +87,9 @@ class RunConfig:
     # labels that the k options' rollouts still determine (SSOCAgent.refit_earlier_betas), before beta_{1..k}'s refit
     refit_earlier_betas: bool = False
     refit_first_beta: bool = False  # the corridor paper setting does not refit option 1's beta
+    # An option (k > 1) that ends by option_max_steps without a single update (it never had learning_starts
+    # transitions of its own) is discarded and the run ends with options 1..k-1: its networks are untrained
+    discard_untrained_options: bool = True
     bce_rollout_transitions: int = 1000  # buffer D of Algorithm 1 (paper: at most 1000)
     bce_steps: int = 500
     bce_batch_size: int = 64
@@ -296,6 +299,7 @@ FIELD_RULES: dict[str, Rule] = {
     "beta_encoder": _only(_literal("beta_encoder"), *_SSOC),
     "earlier_beta_td": _only(_BOOL, *_SSOC),
     "refit_earlier_betas": _only(_BOOL, *_SSOC),
+    "discard_untrained_options": _only(_BOOL, *_SSOC),
     "refit_first_beta": _only(_BOOL, *_SSOC),
     "bce_rollout_transitions": _only(_int(1), *_SSOC),
     "bce_steps": _only(_int(1), *_SSOC),
@@ -349,6 +353,7 @@ RESUMABLE_FIELDS: dict[str, str] = {
     "checkpoint_every": "when checkpoints are written (always at episode boundaries)",
     "log_every": "how often train/ scalars are written",
     "video_fps": "frame rate of the videos written",
+    "discard_untrained_options": "SSOC: read only when an option ends without an update",
 }
 
 
@@ -438,6 +443,7 @@ LEGACY_VALUES: dict[str, Any] = {
     "ssoc_selection": "top_down",
     "ssoc_warmup": "env",
     "soc_option_value": "sampled",
+    "discard_untrained_options": False,
 }
 
 

@@ -35,7 +35,8 @@ Training option k (Algorithm 1):
   newest option control almost everywhere (observed on the corridor, docs/results.md). We regress with
   cross-entropy against the soft TD target (same fixed point as the squared error through the sigmoid, better
   conditioned) and use a polyak target copy, as for the critics;
-* the option is finished when alpha_k < alpha_min (or after ``option_max_steps`` steps, logged);
+* the option is finished when alpha_k < alpha_min (or after ``option_max_steps`` steps, logged; an option k > 1
+  that ends so without one update is discarded and the run ends with options 1..k-1, ``discard_untrained_options``);
 * then trajectories are rolled out with options 1..k (Algorithm 2, the run's action rule) into a buffer D of at
   most ``bce_rollout_transitions`` transitions, each labelled y_t = gamma_beta^(T-1-t) on a trajectory that
   fails after its action at step T-1 (so the failing action has y = 1, the TD solution for a fixed policy;
@@ -700,6 +701,16 @@ class SSOCAgent:
                 "train_seconds": round(time.perf_counter() - self.option_start_time + self._option_elapsed, 2),
             }
         )
+        if self.option_updates == 0 and self.k > 1 and self.cfg.discard_untrained_options:
+            # ``option_max_steps`` ended an option that never had ``learning_starts`` transitions of its own: its
+            # networks are their random initialisation. The earlier options hand it (almost) no state, and no later
+            # option would get more (the partition beta_{1..k-1} moves only with option k's updates), so the set
+            # is complete without it (under the paper's stop rule alone such an option never ends).
+            opt.stats["discarded"] = "no update: options 1..k-1 handed it too few states to learn on"
+            self.history.append(dict(opt.stats))
+            self.options.pop()
+            self.finished = True
+            return
         opt.freeze()
         if 1 < self.k < self.cfg.max_options and self.cfg.refit_earlier_betas:
             # first, so that beta_{1..k}'s rollouts use them; not after the last option, which would then be handed
