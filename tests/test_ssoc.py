@@ -571,11 +571,16 @@ def test_refit_earlier_betas_runs_when_an_option_ends():
     plain.stop_reason, plain.option_updates = "step_budget", 5
     plain._finish_option()
     assert "earlier_betas" not in plain.history[-1]
-    # after the last option no refit: it would hand the last option states it never trained in
+    # after the last option only if alpha_min finished it: the step budget stopped it half-trained, and the refit
+    # would hand it states it never trained in
     last = _agent_with_frozen_options(2, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True)
     last.stop_reason, last.option_updates = "step_budget", 5
     last._finish_option()
     assert last.finished and "earlier_betas" not in last.history[-1]
+    done = _agent_with_frozen_options(2, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True)
+    done.stop_reason, done.option_updates = "alpha_min", 5
+    done._finish_option()
+    assert done.finished and set(done.history[-1]["earlier_betas"]) == {"refit_beta_1"}
 
 
 @pytest.mark.parametrize("discard", [True, False])

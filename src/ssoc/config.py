@@ -83,8 +83,9 @@ class RunConfig:
     # the combined policy's transitions while option k trains, a_{t+1} picked by options 1..i: they learn the
     # states the later options bring (False: frozen with their option, the paper)
     earlier_beta_td: bool = False
-    # When option k is done (not the last one), refit every beta_{1..i}, i < k, by BCE on its own rollouts plus the
-    # labels that the k options' rollouts still determine (SSOCAgent.refit_earlier_betas), before beta_{1..k}'s refit
+    # When option k is done (the last one: only if it ended by alpha_min), refit every beta_{1..i}, i < k, by BCE on
+    # its own rollouts plus the labels that the k options' rollouts still determine (SSOCAgent.refit_earlier_betas),
+    # before beta_{1..k}'s refit
     refit_earlier_betas: bool = False
     refit_first_beta: bool = False  # the corridor paper setting does not refit option 1's beta
     # An option (k > 1) that ends by option_max_steps without a single update (it never had learning_starts

@@ -712,9 +712,11 @@ class SSOCAgent:
             self.finished = True
             return
         opt.freeze()
-        if 1 < self.k < self.cfg.max_options and self.cfg.refit_earlier_betas:
-            # first, so that beta_{1..k}'s rollouts use them; not after the last option, which would then be handed
-            # states it never trained in (no later option trains in the moved partition)
+        last = self.k >= self.cfg.max_options
+        if self.k > 1 and self.cfg.refit_earlier_betas and (not last or self.stop_reason == "alpha_min"):
+            # first, so that beta_{1..k}'s rollouts use them. After the last option only if it is finished by the
+            # paper's rule (alpha_min): the refit moves the partition, and no later option trains in it, so it must
+            # not hand states to an option that the step budget stopped half-trained
             opt.stats["earlier_betas"] = self.refit_earlier_betas()
         if self.k > 1 or self.cfg.refit_first_beta:
             opt.stats.update(self.refit_beta())
@@ -722,7 +724,7 @@ class SSOCAgent:
             opt.stats["bce_refit"] = "skipped (refit_first_beta=False)"
             opt.stats.update({f"heldout_{k}": v for k, v in self.beta_accuracy().items()})
         self.history.append(dict(opt.stats))
-        if self.k >= self.cfg.max_options:
+        if last:
             self.finished = True
         else:
             self._begin_option()
