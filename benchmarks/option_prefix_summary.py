@@ -1,6 +1,6 @@
 """One table over many runs from the JSON files of ``ssoc_option_prefixes.py --json``: per run, the evaluation
 length of options 1, 1..2, 1..3 (by one action rule), whether each added option kept or lengthened the mean
-episode, the ratio of the full set to option 1 alone, and each nested beta's AUC against the oracle.
+episode, the ratio of the full set (k options; a run whose last option was discarded has k = 2) to option 1 alone, and each nested beta's AUC against the oracle.
 ``--switches``: instead, the oracle at the switches (files written with ``--switch-episodes``): the fraction of
 hand-backs to options 1 and 2, of their other steps and of hand-overs to option 3 that fail in truth, and the
 option acting at the end of each failed episode.
@@ -49,7 +49,7 @@ def main() -> None:
     if args.switches:
         switch_table(args.files)
         return
-    print("| run | selection | 1 | 1..2 | 1..3 | never shorter | 1..3 / 1 | beta AUC (1 / 1..2 / 1..3) |")
+    print("| run | selection | 1 | 1..2 | 1..3 | never shorter | 1..k / 1 | beta AUC (1 / 1..2 / 1..3) |")
     print("|---|---|---:|---:|---:|:---:|---:|---|")
     for f in args.files:
         for entry in json.loads(f.read_text()):
