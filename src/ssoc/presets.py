@@ -57,7 +57,8 @@ _CORRIDOR_RAYS_RANDOM: dict[str, Any] = {
 _COMPOSING: dict[str, Any] = {"refit_first_beta": True, "bce_rollout_transitions": 5000}
 # Beyond the paper (results.md "Which classifier costs the length"): the buffer D above with 2000 BCE steps, and the
 # earlier nested betas keep learning the states the later options bring (earlier_beta_td, refit_earlier_betas). On
-# the rays random mazes, run to completion, the options then added up in the 9 seeds that can show it.
+# the rays random mazes, run to completion, the options then added up in the 13 seeds that can show it (5 of them
+# fresh seeds, run after the rule for the last option's refit was fixed).
 _EARLIER_BETAS: dict[str, Any] = {**_COMPOSING, "bce_steps": 2000, "earlier_beta_td": True, "refit_earlier_betas": True}
 # What turns a pixel corridor preset into its range-finder version (with env set to the ...Rays-v0 id).
 CORRIDOR_RAYS_OVERRIDES: dict[str, Any] = {
