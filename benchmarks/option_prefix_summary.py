@@ -1,9 +1,9 @@
-"""One table over many runs from the JSON files of ``ssoc_option_prefixes.py --json``: per run, the evaluation
-length of options 1, 1..2, 1..3 (by one action rule), whether each added option kept or lengthened the mean
-episode, the ratio of the full set (k options; a run whose last option was discarded has k = 2) to option 1 alone, and each nested beta's AUC against the oracle.
-``--switches``: instead, the oracle at the switches (files written with ``--switch-episodes``): the fraction of
-hand-backs to options 1 and 2, of their other steps and of hand-overs to option 3 that fail in truth, and the
-option acting at the end of each failed episode.
+"""One table over many runs from the JSON files of ``ssoc_option_prefixes.py --json``: per run, the evaluation length
+of options 1, 1..2, 1..3 (by one action rule), whether each added option kept or lengthened the mean episode, the
+ratio of the full set (k options; a run whose last option was discarded has k = 2) to option 1 alone, and each
+nested beta's AUC against the oracle. ``--switches``: instead, the oracle at the switches (files written with
+``--switch-episodes``): the fraction of hand-backs to options 1 and 2, of their other steps and of hand-overs to
+option 3 that fail in truth, and the option acting at the end of each failed episode.
 
     .venv/bin/python benchmarks/option_prefix_summary.py docs/evidence/rays-composition/*.json [--actions mean]
         [--switches]

@@ -258,6 +258,12 @@ def main() -> None:
         default=0,
         help="measure the betas on rollouts of only the first J options (0: all; 1: beta_1 on option 1's own states)",
     )
+    ap.add_argument(
+        "--options",
+        type=int,
+        default=0,
+        help="use only the run's first J options (0: all), e.g. J = 2 on a run whose option 3 is still training",
+    )
     ap.add_argument("--selection", choices=["config", "bottom_up", "top_down", "oracle"], default="config")
     ap.add_argument(
         "--oracle-levels",
@@ -289,6 +295,10 @@ def main() -> None:
         if cfg.algo != "ssoc":
             raise SystemExit(f"{run} is not an SSOC run ({cfg.algo})")
         episodes = args.episodes or max(cfg.eval_episodes, 1)
+        if args.options:
+            if not 1 <= args.options <= agent.k:
+                raise SystemExit(f"--options {args.options}: {run} has {agent.k} options")
+            agent.options = agent.options[: args.options]
         sel = args.selection
         if sel == "config":
             sel = f"config ({cfg.ssoc_selection}, oracle {cfg.ssoc_oracle})"
@@ -305,6 +315,8 @@ def main() -> None:
             oracle_at_levels(agent, levels)
             sel += f", oracle at levels {sorted(levels)}"
         entry: dict[str, Any] = {"run": str(run), "selection": sel, "episodes": episodes}
+        if args.options:
+            entry["options_used"] = args.options
         if args.refit_earlier_betas:
             entry["refit_earlier_betas"] = refit
         entry["beta_threshold"] = cfg.beta_threshold

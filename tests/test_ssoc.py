@@ -612,3 +612,35 @@ def test_an_option_that_never_updated_is_discarded(discard, tmp_path):
     kept.stop_reason, kept.option_updates = "step_budget", 1
     kept._finish_option()
     assert kept.k == 3 and "discarded" not in kept.history[-1]
+
+
+@pytest.mark.parametrize("lengths, kept", [((100.0, 50.0), False), ((50.0, 50.0), True), ((50.0, 80.0), True)])
+def test_refit_check_undoes_a_refit_that_shortens_the_episodes(lengths, kept):
+    """refit_check_episodes: the earlier betas' refit is kept only if options 1..k, run from the same held-out
+    starts, are not shorter after it than before; otherwise beta_{1..i} and their targets are put back."""
+    agent = _agent_with_frozen_options(
+        2, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True, refit_check_episodes=3
+    )
+    agent.cfg = dataclasses.replace(agent.cfg, max_options=3)
+    before = [p.clone() for p in agent.options[0].beta.parameters()]
+    before_t = [p.clone() for p in agent.options[0].beta_target.parameters()]
+    calls = iter(lengths)
+    seen = []
+    agent._mean_length = lambda seeds: (seen.append(list(seeds)), next(calls))[1]
+    out = agent.refit_earlier_betas()
+    assert len(seen) == 2 and seen[0] == seen[1] and len(seen[0]) == 3  # paired: the same starts twice
+    assert out["check"] == {"episodes": 3, "length_before": lengths[0], "length_after": lengths[1], "kept": kept}
+    same = all(torch.equal(p, q) for p, q in zip(before, agent.options[0].beta.parameters(), strict=True))
+    same_t = all(torch.equal(p, q) for p, q in zip(before_t, agent.options[0].beta_target.parameters(), strict=True))
+    assert same == (not kept) and same_t == (not kept)
+
+
+def test_rollout_from_given_seeds_is_one_episode_each_and_repeatable():
+    agent = _agent_with_frozen_options(2)
+    a = agent.rollout(0, seeds=[3, 4, 5])
+    b = agent.rollout(0, seeds=[3, 4, 5])
+    assert len(a) == 3
+    assert [len(e["obs"]) for e in a] == [len(e["obs"]) for e in b]
+    assert all(np.array_equal(x, y) for e, f in zip(a, b, strict=True) for x, y in zip(e["obs"], f["obs"], strict=True))
+    assert agent._mean_length([3, 4, 5]) == pytest.approx(np.mean([len(e["obs"]) for e in a]))
+    assert agent._mean_length([]) != agent._mean_length([])  # nan: no episodes, no length

@@ -87,6 +87,9 @@ class RunConfig:
     # its own rollouts plus the labels that the k options' rollouts still determine (SSOCAgent.refit_earlier_betas),
     # before beta_{1..k}'s refit
     refit_earlier_betas: bool = False
+    # With refit_earlier_betas: run options 1..k from this many held-out starts before and after that refit (the
+    # same reset seeds), and undo the refit if the mean episode got shorter (0: always keep it)
+    refit_check_episodes: int = 0
     refit_first_beta: bool = False  # the corridor paper setting does not refit option 1's beta
     # An option (k > 1) that ends by option_max_steps without a single update (it never had learning_starts
     # transitions of its own) is discarded and the run ends with options 1..k-1: its networks are untrained
@@ -301,6 +304,7 @@ FIELD_RULES: dict[str, Rule] = {
     "earlier_beta_td": _only(_BOOL, *_SSOC),
     "refit_earlier_betas": _only(_BOOL, *_SSOC),
     "discard_untrained_options": _only(_BOOL, *_SSOC),
+    "refit_check_episodes": _only(_int(0), *_SSOC),
     "refit_first_beta": _only(_BOOL, *_SSOC),
     "bce_rollout_transitions": _only(_int(1), *_SSOC),
     "bce_steps": _only(_int(1), *_SSOC),
@@ -355,6 +359,7 @@ RESUMABLE_FIELDS: dict[str, str] = {
     "log_every": "how often train/ scalars are written",
     "video_fps": "frame rate of the videos written",
     "discard_untrained_options": "SSOC: read only when an option ends without an update",
+    "refit_check_episodes": "SSOC: read only when an option ends (the refit of the earlier betas)",
 }
 
 

@@ -736,14 +736,16 @@ class SSOCAgent:
             self._rollout_env = make_env(self.cfg.env, self.cfg.frame_stack, self.cfg.env_kwargs)
         return self._rollout_env
 
-    def rollout(self, max_transitions: int, n: int | None = None) -> list[dict]:
+    def rollout(self, max_transitions: int, n: int | None = None, seeds: list[int] | None = None) -> list[dict]:
         """Episodes with options 1..n (default: all k; Algorithm 2, by the run's action rule
-        ``eval_deterministic``, the one that evaluation uses) until ``max_transitions`` are in."""
+        ``eval_deterministic``, the one that evaluation uses) until ``max_transitions`` are in; with ``seeds``,
+        exactly one episode from each of these reset seeds instead."""
         env = self._env()
         det = self.cfg.eval_deterministic
         episodes, total = [], 0
-        while total < max_transitions:
-            obs, _ = env.reset(seed=int(self.rng.integers(2**31 - 1)))
+        while (total < max_transitions) if seeds is None else (len(episodes) < len(seeds)):
+            seed = int(self.rng.integers(2**31 - 1)) if seeds is None else seeds[len(episodes)]
+            obs, _ = env.reset(seed=seed)
             obs_l, act_l, opt_l = [], [], []
             done, info, terminated, active, run = False, {}, False, None, 0
             while not done:
@@ -862,6 +864,9 @@ class SSOCAgent:
         rollouts of the k options, where beta_{1..i} is asked at execution."""
         cfg = self.cfg
         n = cfg.bce_rollout_transitions
+        check_seeds = [int(self.rng.integers(2**31 - 1)) for _ in range(cfg.refit_check_episodes)]
+        before_len = self._mean_length(check_seeds)
+        saved = [copy.deepcopy((o.beta.state_dict(), o.beta_target.state_dict())) for o in self.options[: self.k - 1]]
         shared = self.rollout(n)
         held_eps = self.rollout(max(n // 4, 50))
         out: dict[str, Any] = {}
@@ -884,7 +889,23 @@ class SSOCAgent:
                 "heldout_balanced_accuracy_before": before["beta_balanced_accuracy"],
                 "heldout_balanced_accuracy": after["beta_balanced_accuracy"],
             }
+        if check_seeds:
+            # refit_check_episodes: the refit moves the partition under options that have finished training; keep
+            # it only if the k options do not get shorter on the same held-out starts (paired: same reset seeds)
+            after_len = self._mean_length(check_seeds)
+            kept = after_len >= before_len
+            if not kept:
+                for o, (b, t) in zip(self.options, saved, strict=False):
+                    o.beta.load_state_dict(b)
+                    o.beta_target.load_state_dict(t)
+            out["check"] = {"episodes": len(check_seeds), "length_before": before_len, "length_after": after_len,
+                            "kept": kept}  # fmt: skip
         return out
+
+    def _mean_length(self, seeds: list[int]) -> float:
+        """Mean episode length of options 1..k from these reset seeds (nan for none)."""
+        eps = self.rollout(0, seeds=seeds) if seeds else []
+        return float(np.mean([len(e["obs"]) for e in eps])) if eps else float("nan")
 
     # ------------------------------------------------------------------ logging
     def episode_info(self) -> dict[str, float]:
