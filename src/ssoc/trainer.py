@@ -485,8 +485,9 @@ class Trainer:
                     self.save()
                     self.logger.flush()
                 if done and stop.is_set() and self.step < cfg.steps and not self.agent.finished:
-                    self.save()
-                    self.logger.flush()
+                    if self.last_checkpoint != self.step:  # not when the schedule just wrote this one
+                        self.save()
+                        self.logger.flush()
                     raise TrainingStopped(self.step)
         finally:
             if prev_handler is not None:
