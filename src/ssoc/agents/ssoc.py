@@ -865,8 +865,11 @@ class SSOCAgent:
         cfg = self.cfg
         n = cfg.bce_rollout_transitions
         check_seeds = [int(self.rng.integers(2**31 - 1)) for _ in range(cfg.refit_check_episodes)]
-        before_len = self._mean_length(check_seeds)
-        saved = [copy.deepcopy((o.beta.state_dict(), o.beta_target.state_dict())) for o in self.options[: self.k - 1]]
+        if check_seeds:  # what the check compares with, and what it puts back
+            before_len = self._mean_length(check_seeds)
+            saved = [
+                copy.deepcopy((o.beta.state_dict(), o.beta_target.state_dict())) for o in self.options[: self.k - 1]
+            ]
         shared = self.rollout(n)
         held_eps = self.rollout(max(n // 4, 50))
         out: dict[str, Any] = {}
@@ -895,7 +898,7 @@ class SSOCAgent:
             after_len = self._mean_length(check_seeds)
             kept = after_len >= before_len
             if not kept:
-                for o, (b, t) in zip(self.options, saved, strict=False):
+                for o, (b, t) in zip(self.options[: self.k - 1], saved, strict=True):
                     o.beta.load_state_dict(b)
                     o.beta_target.load_state_dict(t)
             out["check"] = {"episodes": len(check_seeds), "length_before": before_len, "length_after": after_len,
@@ -904,7 +907,7 @@ class SSOCAgent:
 
     def _mean_length(self, seeds: list[int]) -> float:
         """Mean episode length of options 1..k from these reset seeds (nan for none)."""
-        eps = self.rollout(0, seeds=seeds) if seeds else []
+        eps = self.rollout(0, seeds=seeds)
         return float(np.mean([len(e["obs"]) for e in eps])) if eps else float("nan")
 
     # ------------------------------------------------------------------ logging
