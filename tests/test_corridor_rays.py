@@ -512,9 +512,12 @@ def test_rays_presets_and_a_tiny_training_run(tmp_path):
     ]:
         a, b = build_config(base).to_dict(), build_config(new).to_dict()
         changed = {k for k in a if a[k] != b[k]}
-        assert changed <= {"bce_steps", "earlier_beta_td", "refit_earlier_betas", "steps", "option_max_steps"}
+        allowed = {"bce_steps", "earlier_beta_td", "refit_earlier_betas", "steps", "option_max_steps"}
+        assert changed <= allowed | {"option_idle_steps"}
         assert b["earlier_beta_td"] and b["refit_earlier_betas"] and b["bce_steps"] == 2000
-        assert b["option_max_steps"] >= b["steps"] or new.startswith("corridor-rays")
+        # the alpha_min rule alone (no step budget), with an idle option ended after the rays' budget
+        pixels = not new.startswith("corridor-rays")
+        assert not pixels or (b["option_max_steps"] >= b["steps"] and b["option_idle_steps"] == 200_000)
     tiny = dict(steps=120, learning_starts=40, batch_size=8, hidden=(16,), mlp_hidden=(16,), eval_every=0)
     tiny.update(eval_episodes=1, checkpoint_every=120, log_every=60, threads=1, option_max_steps=60)
     tiny.update(bce_rollout_transitions=60, bce_steps=5)

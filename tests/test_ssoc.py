@@ -14,6 +14,7 @@ from ssoc.agents.ssoc import (
     segment_labels,
     termination_accuracy,
 )
+from ssoc.config import ConfigError, RunConfig, validate_config
 from ssoc.envs.factory import make_env
 from ssoc.replay import ReplayBuffer
 from ssoc.trainer import Trainer, evaluate
@@ -581,6 +582,14 @@ def test_refit_earlier_betas_runs_when_an_option_ends():
     done.stop_reason, done.option_updates = "alpha_min", 5
     done._finish_option()
     assert done.finished and set(done.history[-1]["earlier_betas"]) == {"refit_beta_1"}
+    # with the check on, also after a budget-ended last option: a refit that hands it states it cannot handle
+    # shortens the episodes and is undone
+    checked = _agent_with_frozen_options(
+        2, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True, refit_check_episodes=2
+    )
+    checked.stop_reason, checked.option_updates = "step_budget", 5
+    checked._finish_option()
+    assert checked.finished and set(checked.history[-1]["earlier_betas"]) == {"refit_beta_1", "check"}
 
 
 @pytest.mark.parametrize("discard", [True, False])
@@ -612,6 +621,34 @@ def test_an_option_that_never_updated_is_discarded(discard, tmp_path):
     kept.stop_reason, kept.option_updates = "step_budget", 1
     kept._finish_option()
     assert kept.k == 3 and "discarded" not in kept.history[-1]
+
+
+def test_option_idle_steps_ends_only_an_option_without_updates():
+    """option_idle_steps: an option k > 1 with no update after that many steps of its phase ends ("no_updates",
+    then discarded); one with an update goes on to alpha_min, and option 1 is never ended so."""
+    agent = _agent_with_frozen_options(3, option_idle_steps=100, option_max_steps=10_000)
+    agent.option_steps, agent.option_updates = 99, 0
+    agent._check_finished()
+    assert agent.stop_reason is None
+    agent.option_steps = 100
+    agent._check_finished()
+    assert agent.stop_reason == "no_updates"
+    agent._finish_option()
+    assert agent.finished and agent.k == 2 and agent.history[-1]["stop_reason"] == "no_updates"
+    busy = _agent_with_frozen_options(3, option_idle_steps=100, option_max_steps=10_000)
+    busy.option_steps, busy.option_updates = 5000, 1
+    busy._check_finished()
+    assert busy.stop_reason is None  # alpha is still above alpha_min
+    first = _agent_with_frozen_options(1, option_idle_steps=100, option_max_steps=10_000)
+    first.option_steps, first.option_updates = 5000, 0
+    first._check_finished()
+    assert first.stop_reason is None
+    off = _agent_with_frozen_options(3, option_max_steps=10_000)
+    off.option_steps, off.option_updates = 5000, 0
+    off._check_finished()
+    assert off.stop_reason is None
+    with pytest.raises(ConfigError, match="option_idle_steps needs discard_untrained_options"):
+        validate_config(RunConfig(algo="ssoc", option_idle_steps=100, discard_untrained_options=False))
 
 
 @pytest.mark.parametrize("lengths, kept", [((100.0, 50.0), False), ((50.0, 50.0), True), ((50.0, 80.0), True)])

@@ -94,6 +94,9 @@ class RunConfig:
     # An option (k > 1) that ends by option_max_steps without a single update (it never had learning_starts
     # transitions of its own) is discarded and the run ends with options 1..k-1: its networks are untrained
     discard_untrained_options: bool = True
+    # End an option k > 1 that has not made one update after this many steps of its phase (0: never; it then runs
+    # to option_max_steps). For the alpha_min rule alone, where such an option would never end
+    option_idle_steps: int = 0
     bce_rollout_transitions: int = 1000  # buffer D of Algorithm 1 (paper: at most 1000)
     bce_steps: int = 500
     bce_batch_size: int = 64
@@ -304,6 +307,7 @@ FIELD_RULES: dict[str, Rule] = {
     "earlier_beta_td": _only(_BOOL, *_SSOC),
     "refit_earlier_betas": _only(_BOOL, *_SSOC),
     "discard_untrained_options": _only(_BOOL, *_SSOC),
+    "option_idle_steps": _only(_int(0), *_SSOC),
     "refit_check_episodes": _only(_int(0), *_SSOC),
     "refit_first_beta": _only(_BOOL, *_SSOC),
     "bce_rollout_transitions": _only(_int(1), *_SSOC),
@@ -360,6 +364,7 @@ RESUMABLE_FIELDS: dict[str, str] = {
     "video_fps": "frame rate of the videos written",
     "discard_untrained_options": "SSOC: read only when an option ends without an update",
     "refit_check_episodes": "SSOC: read only when an option ends (the refit of the earlier betas)",
+    "option_idle_steps": "SSOC: read at each step, ends only an option that has made no update (then discarded)",
 }
 
 
@@ -411,6 +416,8 @@ def consistency_errors(c: RunConfig) -> list[str]:
         )
     if c.algo == "ssoc" and c.ssoc_oracle != "off" and c.oracle_horizon == 0 and c.gamma_beta >= 1:
         errors.append("ssoc_oracle needs gamma_beta < 1 (its default horizon) or oracle_horizon >= 1")
+    if c.algo == "ssoc" and c.option_idle_steps > 0 and not c.discard_untrained_options:
+        errors.append("option_idle_steps needs discard_untrained_options: it would keep an untrained option")
     return errors
 
 

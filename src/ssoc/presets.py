@@ -103,8 +103,15 @@ PRESETS: dict[str, dict[str, Any]] = {
     "corridor": {**_CORRIDOR, "steps": 300_000},
     # the paper's corridor with the larger buffer D (above); steps: room for 3 options by the alpha_min rule alone
     "corridor-d5000": {**_CORRIDOR, **_COMPOSING, "steps": 1_000_000},
-    # the same with the earlier betas retrained (above), stopped by the paper's alpha_min rule alone
-    "corridor-earlier-betas": {**_CORRIDOR, **_EARLIER_BETAS, "steps": 3_000_000, "option_max_steps": 3_000_000},
+    # the same with the earlier betas retrained (above), stopped by the paper's alpha_min rule alone; an option that
+    # the earlier ones hand too few states to make one update in 200k steps (the rays budget) ends and is discarded
+    "corridor-earlier-betas": {
+        **_CORRIDOR,
+        **_EARLIER_BETAS,
+        "steps": 3_000_000,
+        "option_max_steps": 3_000_000,
+        "option_idle_steps": 200_000,
+    },
     "corridor-4": {**_CORRIDOR, "max_options": 4, "steps": 400_000},
     "corridor-4-no-plus-one": {**_CORRIDOR, "max_options": 4, "steps": 400_000, "inter_option_reward": False},
     # Table II - colour corridor

@@ -36,7 +36,8 @@ Training option k (Algorithm 1):
   cross-entropy against the soft TD target (same fixed point as the squared error through the sigmoid, better
   conditioned) and use a polyak target copy, as for the critics;
 * the option is finished when alpha_k < alpha_min (or after ``option_max_steps`` steps, logged; an option k > 1
-  that ends so without one update is discarded and the run ends with options 1..k-1, ``discard_untrained_options``);
+  that ends so without one update is discarded and the run ends with options 1..k-1, ``discard_untrained_options``;
+  ``option_idle_steps`` ends such an option sooner);
 * then trajectories are rolled out with options 1..k (Algorithm 2, the run's action rule) into a buffer D of at
   most ``bce_rollout_transitions`` transitions, each labelled y_t = gamma_beta^(T-1-t) on a trajectory that
   fails after its action at step T-1 (so the failing action has y = 1, the TD solution for a fixed policy;
@@ -687,6 +688,10 @@ class SSOCAgent:
             self.stop_reason = "alpha_min"
         elif self.option_steps >= self.cfg.option_max_steps:
             self.stop_reason = "step_budget"
+        elif self.k > 1 and self.option_updates == 0 and 0 < self.cfg.option_idle_steps <= self.option_steps:
+            # option_idle_steps: the earlier options have handed it too few states to start learning; under the
+            # paper's stop rule alone (alpha_min) it would never end. discard_untrained_options drops it
+            self.stop_reason = "no_updates"
 
     # ------------------------------------------------------------------ finishing an option
     def _finish_option(self) -> None:
@@ -702,7 +707,8 @@ class SSOCAgent:
             }
         )
         if self.option_updates == 0 and self.k > 1 and self.cfg.discard_untrained_options:
-            # ``option_max_steps`` ended an option that never had ``learning_starts`` transitions of its own: its
+            # ``option_max_steps`` (or ``option_idle_steps``) ended an option that never had ``learning_starts``
+            # transitions of its own: its
             # networks are their random initialisation. The earlier options hand it (almost) no state, and no later
             # option would get more (the partition beta_{1..k-1} moves only with option k's updates), so the set
             # is complete without it (under the paper's stop rule alone such an option never ends).
@@ -713,10 +719,12 @@ class SSOCAgent:
             return
         opt.freeze()
         last = self.k >= self.cfg.max_options
-        if self.k > 1 and self.cfg.refit_earlier_betas and (not last or self.stop_reason == "alpha_min"):
-            # first, so that beta_{1..k}'s rollouts use them. After the last option only if it is finished by the
-            # paper's rule (alpha_min): the refit moves the partition, and no later option trains in it, so it must
-            # not hand states to an option that the step budget stopped half-trained
+        checked = self.cfg.refit_check_episodes > 0
+        if self.k > 1 and self.cfg.refit_earlier_betas and (not last or checked or self.stop_reason == "alpha_min"):
+            # first, so that beta_{1..k}'s rollouts use them. After the last option, unchecked, only if it is
+            # finished by the paper's rule (alpha_min): the refit moves the partition, and no later option trains in
+            # it, so it must not hand states to an option that the step budget stopped half-trained. With the
+            # check, a refit that does so shortens the episodes and is undone
             opt.stats["earlier_betas"] = self.refit_earlier_betas()
         if self.k > 1 or self.cfg.refit_first_beta:
             opt.stats.update(self.refit_beta())
