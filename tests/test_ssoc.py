@@ -1,5 +1,6 @@
 import dataclasses
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -14,6 +15,7 @@ from ssoc.agents.ssoc import (
     segment_labels,
     termination_accuracy,
 )
+from ssoc.checkpoint import load_checkpoint
 from ssoc.config import ConfigError, RunConfig, validate_config
 from ssoc.envs.factory import make_env
 from ssoc.replay import ReplayBuffer
@@ -344,6 +346,69 @@ def test_ssoc_resume_mid_option_is_exact(tmp_path, earlier_beta_td):
             assert torch.equal(x, y), k
         for (k, x), y in zip(a.beta.state_dict().items(), b.beta.state_dict().values(), strict=True):
             assert torch.equal(x, y), k  # with earlier_beta_td, option 1's beta stepped on after its freeze
+
+
+def test_option_end_checkpoint_branches_the_run_exactly(tmp_path):
+    """option_end_checkpoints: option1-end.pt is the state at the episode where option 1's stop rule fired, before
+    its refits (option 1 still in training, the end pending). A copy of the run with it as checkpoint.pt, resumed,
+    replays the end's refits and the rest of the run bit for bit; with the field off no copy is kept."""
+    cfg = tiny_config(
+        algo="ssoc", max_options=2, steps=500, lr=3e-3, alpha_min=0.01, option_max_steps=200,
+        learning_starts=30, bce_rollout_transitions=80, bce_steps=10, checkpoint_every=50,
+    )  # fmt: skip
+    full = Trainer(cfg, tmp_path / "full", progress=False)
+    full.train()
+    full.close()
+    assert full.agent.finished and [h["option"] for h in full.agent.history] == [1, 2]
+    assert {p.name for p in (tmp_path / "full").glob("option*-end.pt")} == {"option1-end.pt", "option2-end.pt"}
+    snap = load_checkpoint(tmp_path / "full" / "option1-end.pt")
+    assert snap["agent"]["option_end_pending"] and len(snap["agent"]["options"]) == 1
+    assert snap["agent"]["stop_reason"] == "step_budget" and json.loads(snap["agent"]["history"]) == []
+    branch = tmp_path / "branch"
+    shutil.copytree(tmp_path / "full", branch)
+    shutil.copyfile(branch / "option1-end.pt", branch / "checkpoint.pt")
+    resumed = Trainer(cfg, branch, resume=True, progress=False)
+    assert resumed.step == snap["step"] and resumed.agent.option_end_pending
+    resumed.train()
+    resumed.close()
+
+    def timeless(history: list[dict]) -> list[dict]:
+        return [{k: v for k, v in h.items() if k != "train_seconds"} for h in history]
+
+    assert timeless(resumed.agent.history) == timeless(full.agent.history)
+    for a, b in zip(full.agent.options, resumed.agent.options, strict=True):
+        for (k, x), y in zip(a.learner.state_dict().items(), b.learner.state_dict().values(), strict=True):
+            assert torch.equal(x, y), k
+        for (k, x), y in zip(a.beta.state_dict().items(), b.beta.state_dict().values(), strict=True):
+            assert torch.equal(x, y), k
+    off = Trainer(dataclasses.replace(cfg, option_end_checkpoints=False), tmp_path / "off", progress=False)
+    off.train()
+    off.close()
+    assert off.agent.finished and not list((tmp_path / "off").glob("option*-end.pt"))
+
+
+def test_an_agent_outside_the_trainer_ends_its_option_at_once_or_at_the_next_episode():
+    def fresh() -> SSOCAgent:  # option 1 of 2 in training, its step budget 3 (no update: learning_starts 100)
+        cfg = tiny_config(algo="ssoc", max_options=2, option_max_steps=3, learning_starts=100, batch_size=4)
+        env = make_env(cfg.env)
+        return SSOCAgent(env.observation_space, env.action_space, cfg)
+
+    agent = fresh()
+    obs = np.array([0.1, 0.5], np.float32)
+    agent.begin_episode(training=True)
+    for t in range(3):
+        metrics = agent.observe(obs, agent.act(obs), 0.0, obs, False, t == 2, {})
+    assert metrics["option_finished"] == 1.0 and agent.k == 2 and not agent.option_end_pending
+    deferred = fresh()
+    deferred.defer_option_end = True
+    deferred.begin_episode(training=True)
+    for t in range(3):
+        metrics = deferred.observe(obs, deferred.act(obs), 0.0, obs, False, t == 2, {})
+    assert "option_finished" not in metrics and deferred.option_end_pending and deferred.k == 1
+    deferred.begin_episode(training=False)  # an evaluation episode does not end it
+    assert deferred.k == 1
+    deferred.begin_episode(training=True)
+    assert deferred.k == 2 and not deferred.option_end_pending
 
 
 def test_new_option_warms_up_on_its_own_transitions():

@@ -97,6 +97,9 @@ class RunConfig:
     # End an option k > 1 that has not made one update after this many steps of its phase (0: never; it then runs
     # to option_max_steps). For the alpha_min rule alone, where such an option would never end
     option_idle_steps: int = 0
+    # Keep RUN_DIR/option{k}-end.pt: the checkpoint of the episode at which option k's stop rule fired, written
+    # before the refits of its end (a run branched from it replays them, or tries others)
+    option_end_checkpoints: bool = True
     bce_rollout_transitions: int = 1000  # buffer D of Algorithm 1 (paper: at most 1000)
     bce_steps: int = 500
     bce_batch_size: int = 64
@@ -308,6 +311,7 @@ FIELD_RULES: dict[str, Rule] = {
     "refit_earlier_betas": _only(_BOOL, *_SSOC),
     "discard_untrained_options": _only(_BOOL, *_SSOC),
     "option_idle_steps": _only(_int(0), *_SSOC),
+    "option_end_checkpoints": _only(_BOOL, *_SSOC),
     "refit_check_episodes": _only(_int(0), *_SSOC),
     "refit_first_beta": _only(_BOOL, *_SSOC),
     "bce_rollout_transitions": _only(_int(1), *_SSOC),
@@ -365,6 +369,7 @@ RESUMABLE_FIELDS: dict[str, str] = {
     "discard_untrained_options": "SSOC: read only when an option ends without an update",
     "refit_check_episodes": "SSOC: read only when an option ends (the refit of the earlier betas)",
     "option_idle_steps": "SSOC: read at each step, ends only an option that has made no update (then discarded)",
+    "option_end_checkpoints": "SSOC: whether a checkpoint copy is kept when an option ends; no effect on learning",
 }
 
 

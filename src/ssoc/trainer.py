@@ -8,6 +8,9 @@ Run directory::
     scalars.csv      long format (step, tag, value): losses, alpha, entropy, evaluation results
     tb/              TensorBoard events of the same scalars
     checkpoint.pt    agent + replay + RNG states + counters, replaced atomically
+    option{k}-end.pt SSOC: the checkpoint at the episode where option k's stop rule fired, before the refits of
+                     its end (``option_end_checkpoints``); copied over checkpoint.pt in a copy of the run
+                     directory, it branches the run there
     eval.json        written by ``ssoc eval``
 
 Non-finite guard: the loop stops with :class:`ssoc.errors.NonFiniteError` (CLI exit code 3) at the first NaN or
@@ -33,6 +36,7 @@ import csv
 import json
 import math
 import random
+import shutil
 import signal
 import sys
 import threading
@@ -49,7 +53,14 @@ import torch
 from ssoc.agents import make_agent
 from ssoc.agents.base import Agent, set_learning_rate
 from ssoc.allocator import tune_allocator
-from ssoc.checkpoint import CheckpointError, RunDirLock, load_checkpoint, save_atomic, write_json_atomic
+from ssoc.checkpoint import (
+    CheckpointError,
+    RunDirLock,
+    load_checkpoint,
+    save_atomic,
+    write_atomic,
+    write_json_atomic,
+)
 from ssoc.config import LEGACY_VALUES, ConfigError, RunConfig, field_names, resume_changes, validate_config
 from ssoc.envs.factory import make_env
 from ssoc.errors import NonFiniteError, TrainingStopped, UserError
@@ -304,6 +315,8 @@ class Trainer:
         self.agent = make_agent(cfg, self.env.observation_space, self.env.action_space)
         if hasattr(self.agent, "bind_env"):
             self.agent.bind_env(self.env)
+        if hasattr(self.agent, "defer_option_end"):  # SSOC: the trainer ends each option (_end_option)
+            self.agent.defer_option_end = True
         self.rng = np.random.default_rng(cfg.seed)
         self.step = self.episode = 0
         self.last_checkpoint = 0
@@ -428,6 +441,9 @@ class Trainer:
             prev_handler = signal.signal(signal.SIGTERM, on_sigterm)
         try:
             while self.step < cfg.steps and not self.agent.finished:
+                if getattr(self.agent, "option_end_pending", False):  # the last episode ended the option
+                    self._end_option()
+                    continue
                 obs, _ = self.env.reset(seed=int(self.rng.integers(2**31 - 1)))
                 self.agent.begin_episode(training=True)
                 ep_ret, ep_len, done, info = 0.0, 0, False, {}
@@ -494,6 +510,8 @@ class Trainer:
                 signal.signal(signal.SIGTERM, prev_handler)
             if bar is not None:
                 bar.close()
+        if getattr(self.agent, "option_end_pending", False):  # the step budget ran out at the option's end
+            self._end_option()
         self.wall_time = wall0 + time.perf_counter() - start
         if cfg.eval_episodes:
             self.last_eval = self.step  # the final evaluation below: a resume counts its next periodic one from it
@@ -509,6 +527,20 @@ class Trainer:
         self.logger.close()
         write_json_atomic(self.run_dir / "summary.json", summary)
         return summary
+
+    def _end_option(self) -> None:
+        """SSOC: the option's stop rule fired at the last episode's end. Checkpoint that state (kept as
+        option{k}-end.pt with ``option_end_checkpoints``), then let the agent end the option (its refits) and log
+        what it reports. Exact resume holds from either file: the end runs at the start of the next loop."""
+        k = int(self.agent.k)
+        if self.cfg.option_end_checkpoints:
+            if self.last_checkpoint != self.step or not self.ckpt_path.is_file():
+                self.save()
+            with self.ckpt_path.open("rb") as src:
+                write_atomic(self.run_dir / f"option{k}-end.pt", lambda f: shutil.copyfileobj(src, f))
+        metrics = self.agent.end_option()
+        self.logger.scalars(self.step, metrics, "train/")
+        self.logger.flush()
 
     def run_eval(self) -> dict[str, Any]:
         if self._eval_env is None:

@@ -259,6 +259,10 @@ class SSOCAgent:
         self.rng = np.random.default_rng(cfg.seed + 7)
         self.options: list[Option] = []
         self.finished = False
+        # The option's stop rule fired at an episode's end and end_option() has not run yet (only with
+        # defer_option_end, which the trainer sets: it checkpoints the trained option before its end's refits)
+        self.defer_option_end = False
+        self.option_end_pending = False
         self.option_steps = 0  # env steps while the current option trains
         self.option_updates = 0
         self.option_start_time = time.perf_counter()
@@ -414,6 +418,8 @@ class SSOCAgent:
             self._segments: list[int] = []
 
     def begin_episode(self, training: bool) -> None:
+        if training and self.option_end_pending:  # a caller that deferred the end and did not end it
+            self.end_option()
         self._reset_episode_state(training)
 
     def _decide_training(self, obs: Any) -> Decision:
@@ -548,13 +554,24 @@ class SSOCAgent:
             self._segments.append(self._run_len)
         self._check_finished()
         if (terminated or truncated) and self.stop_reason is not None:
-            self._finish_option()
-            last = self.history[-1]
-            metrics["option_finished"] = float(last["option"])
-            for key in ("heldout_beta_accuracy", "heldout_beta_balanced_accuracy", "final_alpha", "train_seconds"):
-                if isinstance(last.get(key), float | int):
-                    metrics[key] = float(last[key])
+            if self.defer_option_end:
+                self.option_end_pending = True  # the trainer checkpoints the trained option, then calls end_option
+            else:
+                metrics.update(self.end_option())
         return metrics
+
+    def end_option(self) -> dict[str, float]:
+        """End the option in training, whose stop rule fired at an episode's end: the refits of its end, then the
+        next option (or ``finished``). Returns the scalars to log. Runs by itself at that episode's end, unless
+        ``defer_option_end`` (the trainer's choice, so that it can checkpoint the trained option first)."""
+        self.option_end_pending = False
+        self._finish_option()
+        last = self.history[-1]
+        out = {"option_finished": float(last["option"])}
+        for key in ("heldout_beta_accuracy", "heldout_beta_balanced_accuracy", "final_alpha", "train_seconds"):
+            if isinstance(last.get(key), float | int):
+                out[key] = float(last[key])
+        return out
 
     def _resolve_pending(self, *, returned: bool, failed: bool, ended: bool) -> bool | None:
         """The new option's last hand-over (``handover_check`` > 0), one frozen step later: paid as the paper's
@@ -950,6 +967,7 @@ class SSOCAgent:
                 for o in self.options
             ],
             "finished": self.finished,
+            "option_end_pending": self.option_end_pending,
             "option_steps": self.option_steps,
             "option_updates": self.option_updates,
             "own_steps": self.own_steps,
@@ -975,6 +993,7 @@ class SSOCAgent:
                 opt.freeze()
             self.options.append(opt)
         self.finished = bool(sd["finished"])
+        self.option_end_pending = bool(sd.get("option_end_pending", False))  # absent before the eleventh session
         self.option_steps, self.option_updates = int(sd["option_steps"]), int(sd["option_updates"])
         self.own_steps = int(sd.get("own_steps", 0))  # absent before 2026-12-16 (those runs warm up by "env")
         self._option_elapsed = float(sd["option_elapsed"])
