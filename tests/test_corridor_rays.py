@@ -513,8 +513,9 @@ def test_rays_presets_and_a_tiny_training_run(tmp_path):
         a, b = build_config(base).to_dict(), build_config(new).to_dict()
         changed = {k for k in a if a[k] != b[k]}
         allowed = {"bce_steps", "earlier_beta_td", "refit_earlier_betas", "steps", "option_max_steps"}
-        assert changed <= allowed | {"option_idle_steps"}
+        assert changed <= allowed | {"option_idle_steps", "refit_check_episodes"}
         assert b["earlier_beta_td"] and b["refit_earlier_betas"] and b["bce_steps"] == 2000
+        assert b["refit_check_episodes"] == 10
         # the alpha_min rule alone (no step budget), with an idle option ended after the rays' budget
         pixels = not new.startswith("corridor-rays")
         assert not pixels or (b["option_max_steps"] >= b["steps"] and b["option_idle_steps"] == 200_000)

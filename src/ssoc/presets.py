@@ -58,8 +58,16 @@ _COMPOSING: dict[str, Any] = {"refit_first_beta": True, "bce_rollout_transitions
 # Beyond the paper (results.md "Which classifier costs the length"): the buffer D above with 2000 BCE steps, and the
 # earlier nested betas keep learning the states the later options bring (earlier_beta_td, refit_earlier_betas). On
 # the rays random mazes, run to completion, the options then added up in the 13 seeds that can show it (5 of them
-# fresh seeds, run after the rule for the last option's refit was fixed).
-_EARLIER_BETAS: dict[str, Any] = {**_COMPOSING, "bce_steps": 2000, "earlier_beta_td": True, "refit_earlier_betas": True}
+# fresh seeds, run after the rule for the last option's refit was fixed). Since the eleventh session with the paired
+# check of each earlier-betas refit on 10 held-out starts (refit_check_episodes): on pixels (seed 1) an unchecked
+# refit after option 2 undid what options 1..2 had learned.
+_EARLIER_BETAS: dict[str, Any] = {
+    **_COMPOSING,
+    "bce_steps": 2000,
+    "earlier_beta_td": True,
+    "refit_earlier_betas": True,
+    "refit_check_episodes": 10,
+}
 # What turns a pixel corridor preset into its range-finder version (with env set to the ...Rays-v0 id).
 CORRIDOR_RAYS_OVERRIDES: dict[str, Any] = {
     k: _CORRIDOR_RAYS[k] for k in ("frame_stack", "encoder", "mlp_hidden", "eval_every")
