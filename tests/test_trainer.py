@@ -400,6 +400,22 @@ def test_a_run_directory_in_use_is_refused_and_left_alone(tmp_path):
     t.close()
 
 
+def test_a_trainer_that_fails_to_start_frees_the_run_directory(tmp_path):
+    """A resume that fails after taking the lock (an unreadable checkpoint) releases it at once, not at exit."""
+    from ssoc.checkpoint import CheckpointError, RunDirLock
+
+    cfg = tiny_config(steps=60)
+    run = tmp_path / "run"
+    t = Trainer(cfg, run, progress=False)
+    t.train()
+    t.close()
+    (run / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError) as failed:
+        Trainer(cfg, run, resume=True, progress=False)
+    assert failed.tb is not None  # its frames keep the half-made trainer (and any lock it holds) alive
+    RunDirLock(run).acquire().release()  # free
+
+
 def test_the_run_directory_lock_dies_with_its_process(tmp_path):
     """A killed run leaves no stale lock: the kernel drops a flock when its holder exits."""
     import subprocess

@@ -326,19 +326,24 @@ class Trainer:
         self._eval_env: gym.Env | None = None
         resume_step = None
         self._lock = RunDirLock(self.run_dir)
-        if resume:
-            self._lock.acquire()  # before the checkpoint is read: another live process may be about to replace it
-            self._load(load_checkpoint(self.ckpt_path, cfg.device))
-            resume_step = self.step
-            self._record_resume()
-        else:
-            if self.ckpt_path.exists():
-                raise UserError(f"{self.run_dir} already holds a run: use --resume, or another --out")
-            self.run_dir.mkdir(parents=True, exist_ok=True)
-            self._lock.acquire()
-            write_json_atomic(self.run_dir / "config.json", {"config": cfg.to_dict(), "seed": cfg.seed, **run_info()})
-        extra = list(self.agent.episode_info().keys())
-        self.logger = RunLogger(self.run_dir, resume_step, extra)
+        try:
+            if resume:
+                self._lock.acquire()  # before the checkpoint is read: another live process may be replacing it
+                self._load(load_checkpoint(self.ckpt_path, cfg.device))
+                resume_step = self.step
+                self._record_resume()
+            else:
+                if self.ckpt_path.exists():
+                    raise UserError(f"{self.run_dir} already holds a run: use --resume, or another --out")
+                self.run_dir.mkdir(parents=True, exist_ok=True)
+                self._lock.acquire()
+                info = {"config": cfg.to_dict(), "seed": cfg.seed, **run_info()}
+                write_json_atomic(self.run_dir / "config.json", info)
+            extra = list(self.agent.episode_info().keys())
+            self.logger = RunLogger(self.run_dir, resume_step, extra)
+        except BaseException:
+            self._lock.release()  # a bad checkpoint, say: the folder is free again at once, not at exit
+            raise
 
     def _record_resume(self) -> None:
         """Keep config.json true across resumes (which may change the resumable fields): the config is
