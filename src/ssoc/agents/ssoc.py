@@ -723,33 +723,32 @@ class SSOCAgent:
                 "train_seconds": round(time.perf_counter() - self.option_start_time + self._option_elapsed, 2),
             }
         )
-        if self.option_updates == 0 and self.k > 1 and self.cfg.discard_untrained_options:
-            # ``option_max_steps`` (or ``option_idle_steps``) ended an option that never had ``learning_starts``
-            # transitions of its own: its
-            # networks are their random initialisation. The earlier options hand it (almost) no state, and no later
-            # option would get more (the partition beta_{1..k-1} moves only with option k's updates), so the set
-            # is complete without it (under the paper's stop rule alone such an option never ends).
-            opt.stats["discarded"] = "no update: options 1..k-1 handed it too few states to learn on"
-            self.history.append(dict(opt.stats))
-            self.options.pop()
-            self.finished = True
-            return
-        opt.freeze()
         last = self.k >= self.cfg.max_options
-        checked = self.cfg.refit_check_episodes > 0
-        if self.k > 1 and self.cfg.refit_earlier_betas and (not last or checked or self.stop_reason == "alpha_min"):
-            # first, so that beta_{1..k}'s rollouts use them. After the last option, unchecked, only if it is
-            # finished by the paper's rule (alpha_min): the refit moves the partition, and no later option trains in
-            # it, so it must not hand states to an option that the step budget stopped half-trained. With the
-            # check, a refit that does so shortens the episodes and is undone
-            opt.stats["earlier_betas"] = self.refit_earlier_betas()
-        if self.k > 1 or self.cfg.refit_first_beta:
-            opt.stats.update(self.refit_beta())
+        discard = self.option_updates == 0 and self.k > 1 and self.cfg.discard_untrained_options
+        if discard:
+            # ``option_max_steps`` (or ``option_idle_steps``) ended an option that never had ``learning_starts``
+            # transitions of its own: its networks are their random initialisation. The earlier options hand it
+            # (almost) no state, and no later option would get more (the partition beta_{1..k-1} moves only with
+            # option k's updates), so the set is complete without it (under the paper's stop rule alone such an
+            # option never ends).
+            opt.stats["discarded"] = "no update: options 1..k-1 handed it too few states to learn on"
+            self.options.pop()
         else:
-            opt.stats["bce_refit"] = "skipped (refit_first_beta=False)"
-            opt.stats.update({f"heldout_{k}": v for k, v in self.beta_accuracy().items()})
+            opt.freeze()
+            checked = self.cfg.refit_check_episodes > 0
+            if self.k > 1 and self.cfg.refit_earlier_betas and (not last or checked or self.stop_reason == "alpha_min"):
+                # first, so that beta_{1..k}'s rollouts use them. After the last option, unchecked, only if it is
+                # finished by the paper's rule (alpha_min): the refit moves the partition, and no later option
+                # trains in it, so it must not hand states to an option that the step budget stopped half-trained.
+                # With the check, a refit that does so shortens the episodes and is undone
+                opt.stats["earlier_betas"] = self.refit_earlier_betas()
+            if self.k > 1 or self.cfg.refit_first_beta:
+                opt.stats.update(self.refit_beta())
+            else:
+                opt.stats["bce_refit"] = "skipped (refit_first_beta=False)"
+                opt.stats.update({f"heldout_{k}": v for k, v in self.beta_accuracy().items()})
         self.history.append(dict(opt.stats))
-        if last:
+        if discard or last:
             self.finished = True
         else:
             self._begin_option()
