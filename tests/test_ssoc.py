@@ -1,7 +1,9 @@
+import copy
 import dataclasses
 import json
 import shutil
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -11,6 +13,7 @@ from ssoc.agents.ssoc import (
     SSOCAgent,
     balanced_indices,
     bce_labels,
+    labelled_buffer,
     nested_selection,
     segment_labels,
     termination_accuracy,
@@ -324,12 +327,12 @@ def test_two_options_end_to_end(tmp_path):
     assert res["episodes"] == 2 and all("option_fraction" in r for r in res["per_episode"])
 
 
-@pytest.mark.parametrize("earlier_beta_td", [False, True])
-def test_ssoc_resume_mid_option_is_exact(tmp_path, earlier_beta_td):
+@pytest.mark.parametrize("earlier_beta_td, anchor", [(False, 0.0), (True, 0.0), (True, 1.0)])
+def test_ssoc_resume_mid_option_is_exact(tmp_path, earlier_beta_td, anchor):
     cfg = tiny_config(
         algo="ssoc", max_options=2, steps=500, lr=3e-3, alpha_min=0.01, option_max_steps=200,
         learning_starts=30, bce_rollout_transitions=80, bce_steps=10, checkpoint_every=20,
-        earlier_beta_td=earlier_beta_td,
+        earlier_beta_td=earlier_beta_td, earlier_beta_anchor=anchor,
     )  # fmt: skip
     full = Trainer(cfg, tmp_path / "full", progress=False)
     full.train()
@@ -339,6 +342,7 @@ def test_ssoc_resume_mid_option_is_exact(tmp_path, earlier_beta_td):
     cut.close()
     resumed = Trainer(cfg, tmp_path / "cut", resume=True, progress=False)
     assert resumed.agent.k == 2
+    assert (resumed.agent.options[0].anchor is not None) == (anchor > 0)  # buffer D restored from the checkpoint
     resumed.train()
     resumed.close()
     for a, b in zip(full.agent.options, resumed.agent.options, strict=True):
@@ -554,7 +558,7 @@ def test_earlier_beta_td_step_against_hand_computation():
     expected = torch.nn.functional.binary_cross_entropy_with_logits(logits, y)
     before = [p.clone() for p in one.beta.parameters()]
     policy_before = [p.clone() for p in one.learner.parameters()]
-    loss = agent._earlier_beta_td(0, b)
+    loss = agent._earlier_beta_td(0, b)["beta_td_loss_1"]
     assert loss == pytest.approx(float(expected), rel=1e-5)
     # a_{t+1}: what option 1 alone takes at s_{t+1} by the run's action rule (the mean), as beta's input
     pi1 = one.learner.to_unit_action(one.learner.act_tensor(b["next_obs"], True).float())
@@ -562,6 +566,123 @@ def test_earlier_beta_td_step_against_hand_computation():
     assert any(not torch.equal(p, q) for p, q in zip(before, one.beta.parameters(), strict=True))
     assert all(torch.equal(p, q) for p, q in zip(policy_before, one.learner.parameters(), strict=True))
     assert not any(p.requires_grad for p in one.beta.parameters())  # frozen again after its step
+
+
+def test_earlier_beta_anchor_needs_earlier_beta_td():
+    with pytest.raises(ConfigError, match="earlier_beta_anchor needs earlier_beta_td"):
+        validate_config(RunConfig(algo="ssoc", earlier_beta_anchor=1.0))
+    validate_config(RunConfig(algo="ssoc", earlier_beta_anchor=1.0, earlier_beta_td=True))
+
+
+def test_anchor_buffer_is_labelled_rollouts_of_the_earlier_options():
+    """Buffer D of beta_{1..i} (earlier_beta_anchor): exactly the episodes a rollout of options 1..i gives (the
+    run's action rule), in order, labelled by eq. (bce_loss); built for every frozen option when option k begins."""
+    torch.manual_seed(0)
+    agent = _agent_with_frozen_options(2, earlier_beta_td=True, earlier_beta_anchor=1.0, bce_rollout_transitions=40)
+    assert agent.options[0].anchor is not None and agent.current.anchor is None
+    state = copy.deepcopy(agent.rng.bit_generator.state)
+    buf, labels = agent._anchor_buffer(1)
+    agent.rng.bit_generator.state = state
+    eps = agent.rollout(40, 1)
+    assert len(buf) == len(labels) == sum(len(e["obs"]) for e in eps) >= 40
+    expected = np.concatenate([bce_labels(len(e["obs"]), e["failed"], agent.cfg.gamma_beta) for e in eps])
+    np.testing.assert_allclose(labels, expected)
+    got = buf.get(np.arange(len(buf)))
+    np.testing.assert_allclose(got.reward, expected)
+    np.testing.assert_allclose(got.obs, np.stack([o for e in eps for o in e["obs"]]))
+    np.testing.assert_allclose(got.action.reshape(-1), np.concatenate([np.ravel(a) for e in eps for a in e["actions"]]))
+    assert any(e["failed"] for e in eps) and (labels > 0.5).any() and (labels < 0.5).any()  # both classes occur
+
+
+def test_labelled_buffer_keeps_stacked_frames_of_short_episodes():
+    """Frames stored once, with episodes of 1 to 9 steps (the frame ring's worst case: full stacks at each end)."""
+    rng = np.random.default_rng(0)
+    k, shape = 3, (4, 5, 1)
+    space = gym.spaces.Box(0, 255, (k, *shape), np.uint8)
+    act = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    episodes = []
+    for T in (1, 2, 9, 1, 4):
+        frames = rng.integers(0, 256, (T, *shape), dtype=np.uint8)
+        obs = [np.stack([frames[max(t - j, 0)] for j in range(k - 1, -1, -1)]) for t in range(T)]  # FrameStack's
+        episodes.append({"obs": obs, "actions": [rng.uniform(-1, 1, 1).astype(np.float32) for _ in range(T)]})
+    labels = rng.uniform(0, 1, 17).astype(np.float32)
+    buf = labelled_buffer(episodes, labels, space, act)
+    got = buf.get(np.arange(17))
+    np.testing.assert_array_equal(got.obs, np.stack([o for e in episodes for o in e["obs"]]))
+    np.testing.assert_allclose(got.reward, labels)
+    np.testing.assert_array_equal(buf.get(np.array([16, 0])).obs, got.obs[[16, 0]])
+    with pytest.raises(ValueError, match="16 labels for 17 transitions"):
+        labelled_buffer(episodes, labels[:16], space, act)
+    with pytest.raises(IndexError, match="positions must lie in"):
+        buf.get(np.array([17]))
+
+
+def test_earlier_beta_anchor_step_against_hand_computation():
+    """One anchored step: the loss is TD + w * BCE on a balanced batch of buffer D, in one Adam step."""
+    torch.manual_seed(0)
+    w = 0.7
+    agent = _agent_with_frozen_options(2, earlier_beta_td=True, earlier_beta_anchor=w, gamma_beta=0.9)
+    one = agent.options[0]
+    b = _batch(agent)
+    ref_beta, ref_opt_state = copy.deepcopy(one.beta), copy.deepcopy(one.beta_opt.state_dict())
+    state = copy.deepcopy(agent.rng.bit_generator.state)
+    out = agent._earlier_beta_td(0, b)
+    # by hand, on a copy: the same batch of D (same rng draw), the same target
+    agent.rng.bit_generator.state = state
+    idx = balanced_indices(one.anchor_labels, agent.cfg.batch_size, agent.rng, agent.cfg.beta_threshold)
+    d = one.anchor.get(idx)
+    assert {float(y >= 0.5) for y in d.reward} == {0.0, 1.0}  # balanced: both classes in the batch
+    with torch.no_grad():
+        na = one.learner.to_unit_action(agent.select_actions(b["next_obs"], 1).float())
+        y = b["extras"]["r_beta"] + 0.9 * (1 - b["terminated"]) * torch.sigmoid(ref_beta(b["next_obs"], na))
+    ref_beta.requires_grad_(True)
+    td = torch.nn.functional.binary_cross_entropy_with_logits(
+        ref_beta(b["obs"], one.learner.to_unit_action(b["action"])), y
+    )
+    d_obs = agent._obs(d.obs)
+    d_act = one.learner.to_unit_action(torch.as_tensor(d.action))
+    bce = torch.nn.functional.binary_cross_entropy_with_logits(ref_beta(d_obs, d_act), torch.as_tensor(d.reward))
+    assert out["beta_td_loss_1"] == pytest.approx(float(td.detach()), rel=1e-5)
+    assert out["beta_anchor_loss_1"] == pytest.approx(float(bce.detach()), rel=1e-5)
+    ref_optim = torch.optim.Adam(ref_beta.parameters(), lr=agent.cfg.lr)
+    ref_optim.load_state_dict(ref_opt_state)
+    ref_optim.zero_grad()
+    (td + w * bce).backward()
+    ref_optim.step()
+    for p, q in zip(ref_beta.parameters(), one.beta.parameters(), strict=True):
+        assert torch.allclose(p, q, atol=1e-7)
+
+
+def test_earlier_beta_anchor_keeps_the_failures_of_options_1_to_i():
+    """TD batches that never fail (the later option saves every episode) pull beta_1 down everywhere; the anchor
+    keeps it above the threshold where option 1 alone fails (buffer D's terminal states)."""
+
+    def run(anchor: float) -> float:
+        torch.manual_seed(0)
+        agent = _agent_with_frozen_options(
+            2, earlier_beta_td=True, earlier_beta_anchor=1.0, lr=3e-3, bce_rollout_transitions=200
+        )
+        agent.cfg = dataclasses.replace(agent.cfg, earlier_beta_anchor=anchor)  # the same D, read or not
+        one = agent.options[0]
+        fail = np.flatnonzero(one.anchor_labels >= 0.9)
+        assert len(fail) > 0
+        rng = np.random.default_rng(1)
+        for _ in range(300):
+            s = rng.uniform([-1, 0], [1, 1], (8, 2)).astype(np.float32)
+            b = {
+                "obs": agent._obs(s),
+                "next_obs": agent._obs(s),
+                "action": torch.as_tensor(rng.uniform(-1, 1, (8, 1)).astype(np.float32)),
+                "terminated": torch.ones(8),  # every episode ends here, none fails
+                "extras": {"r_beta": torch.zeros(8)},
+            }
+            agent._earlier_beta_td(0, b)
+        d = one.anchor.get(fail)
+        with torch.no_grad():
+            p = torch.sigmoid(one.beta(agent._obs(d.obs), one.learner.to_unit_action(torch.as_tensor(d.action))))
+        return float(p.mean())
+
+    assert run(0.0) < 0.5 < run(1.0)
 
 
 @pytest.mark.parametrize("on", [False, True])

@@ -83,6 +83,11 @@ class RunConfig:
     # the combined policy's transitions while option k trains, a_{t+1} picked by options 1..i: they learn the
     # states the later options bring (False: frozen with their option, the paper)
     earlier_beta_td: bool = False
+    # With earlier_beta_td: each of those TD steps of beta_{1..i} also takes this weight of the BCE loss (eq.
+    # bce_loss) on a balanced batch of buffer D_i, labelled rollouts of options 1..i alone drawn when option k
+    # begins (their labels do not change while only option k learns), so that TD on the later options' states
+    # cannot unlearn where options 1..i fail (0: no anchor)
+    earlier_beta_anchor: float = 0.0
     # When option k is done (the last one: only if it ended by alpha_min), refit every beta_{1..i}, i < k, by BCE on
     # its own rollouts plus the labels that the k options' rollouts still determine (SSOCAgent.refit_earlier_betas),
     # before beta_{1..k}'s refit
@@ -308,6 +313,7 @@ FIELD_RULES: dict[str, Rule] = {
     "beta_td_next_action": _only(_literal("beta_td_next_action"), *_SSOC),
     "beta_encoder": _only(_literal("beta_encoder"), *_SSOC),
     "earlier_beta_td": _only(_BOOL, *_SSOC),
+    "earlier_beta_anchor": _only(_float(0), *_SSOC),
     "refit_earlier_betas": _only(_BOOL, *_SSOC),
     "discard_untrained_options": _only(_BOOL, *_SSOC),
     "option_idle_steps": _only(_int(0), *_SSOC),
@@ -423,6 +429,8 @@ def consistency_errors(c: RunConfig) -> list[str]:
         errors.append("ssoc_oracle needs gamma_beta < 1 (its default horizon) or oracle_horizon >= 1")
     if c.algo == "ssoc" and c.option_idle_steps > 0 and not c.discard_untrained_options:
         errors.append("option_idle_steps needs discard_untrained_options: it would keep an untrained option")
+    if c.algo == "ssoc" and c.earlier_beta_anchor > 0 and not c.earlier_beta_td:
+        errors.append("earlier_beta_anchor needs earlier_beta_td: it weighs a term of those TD steps")
     return errors
 
 

@@ -724,6 +724,14 @@ class ReplayBuffer:
             self._sample_calls += 1
         return self._gather(slots.astype(np.int64), weights)
 
+    def get(self, positions: np.ndarray) -> Batch:
+        """The stored transitions at these ``positions`` (0 = the oldest sampleable one, ``len(self) - 1`` the
+        newest), e.g. for a sampler of one's own (SSOC's balanced batches of a labelled buffer D)."""
+        positions = np.asarray(positions, dtype=np.int64)
+        if positions.size and (positions.min() < 0 or positions.max() >= len(self)):
+            raise IndexError(f"positions must lie in [0, {len(self)}), got {positions.min()}..{positions.max()}")
+        return self._gather((self._start + positions) % self.capacity)
+
     def _gather(self, slots: np.ndarray, weights: np.ndarray | None = None) -> Batch:
         obs: dict[str, np.ndarray] = {}
         nxt: dict[str, np.ndarray] = {}

@@ -125,6 +125,9 @@ class Option:
     beta_opt: torch.optim.Optimizer
     frozen: bool = False
     stats: dict[str, Any] = field(default_factory=dict)
+    # earlier_beta_anchor: buffer D of beta_{1..i} (labelled rollouts of options 1..i) and its labels
+    anchor: ReplayBuffer | None = None
+    anchor_labels: np.ndarray | None = None
 
     def freeze(self) -> None:
         self.frozen = True
@@ -227,6 +230,44 @@ def termination_accuracy(prob: np.ndarray, labels: np.ndarray, threshold: float 
     }
 
 
+def _stack_depth(space: gym.Space) -> int:
+    """Frames per stacked-frame observation (the replay's frame rings), 0 if the space has none."""
+    spaces_ = space.spaces.values() if isinstance(space, gym.spaces.Dict) else [space]
+    return max((s.shape[0] for s in spaces_ if isinstance(s, gym.spaces.Box) and s.dtype == np.uint8
+                and len(s.shape) == 4), default=0)  # fmt: skip
+
+
+def labelled_buffer(
+    episodes: list[dict], labels: np.ndarray, observation_space: gym.Space, action_space: gym.Space, seed: int = 0
+) -> ReplayBuffer:
+    """The transitions of these rollout episodes (``obs`` and ``actions`` lists, in order) in a replay buffer of
+    exactly their number, frames stored once, each with its label as the reward (``earlier_beta_anchor``'s
+    buffer D). Read back with ``ReplayBuffer.get``; ``next_obs`` of an episode's last step is its own ``obs``."""
+    labels = np.asarray(labels, np.float32)
+    n = sum(len(e["obs"]) for e in episodes)
+    if n != len(labels):
+        raise ValueError(f"{len(labels)} labels for {n} transitions")
+    depth = _stack_depth(observation_space)
+    buf = ReplayBuffer(
+        observation_space,
+        action_space,
+        max(n, 1),
+        seed=seed,
+        # every transition costs one frame, every episode at most two full stacks (its first s_t, its last s')
+        frame_capacity=n + len(episodes) * (2 * depth + 2) if depth else None,
+    )
+    j = 0
+    for e in episodes:
+        T = len(e["obs"])
+        for t in range(T):
+            nxt = e["obs"][t + 1] if t + 1 < T else e["obs"][t]  # the final s_T is not kept; never read
+            buf.add(e["obs"][t], e["actions"][t], float(labels[j]), nxt, False, t == T - 1)
+            j += 1
+    if len(buf) != n:
+        raise RuntimeError(f"buffer D holds {len(buf)} of its {n} transitions (frame ring too small)")
+    return buf
+
+
 def balanced_indices(labels: np.ndarray, batch_size: int, rng: np.random.Generator, threshold: float = 0.5):
     """Indices with (as near as possible) equal numbers of likely-termination (y >= threshold) and
     non-termination states, sampled with replacement."""
@@ -312,6 +353,9 @@ class SSOCAgent:
         self.beta_buffer = make(1) if (self.k > 1 and self.cfg.beta_td_on_all_steps) else None
 
     def _begin_option(self) -> None:
+        if self.cfg.earlier_beta_anchor > 0:
+            for level, o in enumerate(self.options, start=1):  # all frozen: the new option is not made yet
+                o.anchor, o.anchor_labels = self._anchor_buffer(level)
         self.options.append(self._make_option())
         self._make_buffers()
         self.option_steps = self.option_updates = self.own_steps = 0
@@ -655,7 +699,7 @@ class SSOCAgent:
         m["option"] = float(self.k)
         if cfg.earlier_beta_td:
             for i in range(self.k - 1):
-                m[f"beta_td_loss_{i + 1}"] = self._earlier_beta_td(i, b)
+                m.update(self._earlier_beta_td(i, b))
         return m
 
     def _unit(self, opt: Option, a: torch.Tensor) -> torch.Tensor:
@@ -680,23 +724,45 @@ class SSOCAgent:
             undecided &= ~take
         return out
 
-    def _earlier_beta_td(self, i: int, b: dict) -> float:
+    def _earlier_beta_td(self, i: int, b: dict) -> dict[str, float]:
         """One TD step (eq. td_update) of the frozen beta_{1..i+1} (0-based ``i``) on the beta batch ``b`` of
-        option k's training: off-policy, with a_{t+1} the one options 1..i+1 would take at s_{t+1}."""
-        opt = self.options[i]
+        option k's training: off-policy, with a_{t+1} the one options 1..i+1 would take at s_{t+1}. With
+        ``earlier_beta_anchor`` w, the step's loss is TD + w * BCE (eq. bce_loss) on a balanced batch of its
+        buffer D (rollouts of options 1..i+1 alone, whose labels option k's training does not change)."""
+        cfg, opt = self.cfg, self.options[i]
         with torch.no_grad():
             next_a = self._unit(opt, self.select_actions(b["next_obs"], i + 1))
-            y = b["extras"]["r_beta"].float() + self.cfg.gamma_beta * (1.0 - b["terminated"]) * torch.sigmoid(
+            y = b["extras"]["r_beta"].float() + cfg.gamma_beta * (1.0 - b["terminated"]) * torch.sigmoid(
                 opt.beta_target(b["next_obs"], next_a)
             )
         opt.beta.requires_grad_(True)
-        loss = F.binary_cross_entropy_with_logits(opt.beta(b["obs"], self._unit(opt, b["action"])), y)
+        td = F.binary_cross_entropy_with_logits(opt.beta(b["obs"], self._unit(opt, b["action"])), y)
+        loss, out = td, {f"beta_td_loss_{i + 1}": float(td.detach())}
+        if opt.anchor is not None and cfg.earlier_beta_anchor > 0:
+            idx = balanced_indices(opt.anchor_labels, cfg.batch_size, self.rng, cfg.beta_threshold)
+            d = batch_to_tensors(opt.anchor.get(idx), self.observation_space, self.device)
+            anchor = F.binary_cross_entropy_with_logits(opt.beta(d["obs"], self._unit(opt, d["action"])), d["reward"])
+            loss = td + cfg.earlier_beta_anchor * anchor
+            out[f"beta_anchor_loss_{i + 1}"] = float(anchor.detach())
         opt.beta_opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.beta_opt.step()
         opt.beta.requires_grad_(False)
-        polyak_update(opt.beta, opt.beta_target, self.cfg.tau)
-        return float(loss.detach())
+        polyak_update(opt.beta, opt.beta_target, cfg.tau)
+        return out
+
+    def _anchor_buffer(self, level: int) -> tuple[ReplayBuffer | None, np.ndarray | None]:
+        """Buffer D of beta_{1..level} for ``earlier_beta_anchor``: rollouts of options 1..level alone (the run's
+        action rule), whole episodes, labelled as in eq. (bce_loss); the label is the stored reward. None if
+        every episode is dropped (``bce_success_label="drop"`` and none failed)."""
+        cfg = self.cfg
+        eps = [e for e in self.rollout(cfg.bce_rollout_transitions, level)
+               if not (e["truncated"] and cfg.bce_success_label == "drop")]  # fmt: skip
+        if not eps:
+            return None, None
+        labels = np.concatenate([bce_labels(len(e["obs"]), e["failed"], cfg.gamma_beta) for e in eps]).astype(np.float32)
+        seed = cfg.seed + 1000 * self.k + 10 + level
+        return labelled_buffer(eps, labels, self.observation_space, self.action_space, seed), labels
 
     def _check_finished(self) -> None:
         if self.stop_reason is not None:
@@ -962,6 +1028,15 @@ class SSOCAgent:
                     "beta_opt": {} if o.frozen and not self.cfg.earlier_beta_td else o.beta_opt.state_dict(),
                     "frozen": o.frozen,
                     "stats": json.dumps(o.stats),
+                    # its buffer D is saved with the replay (buffers()); the labels and the frame ring's size here
+                    **(
+                        {}
+                        if o.anchor is None
+                        else {
+                            "anchor_labels": torch.as_tensor(o.anchor_labels),
+                            "anchor_frame_capacity": int(o.anchor.frame_capacity),
+                        }  # fmt: skip
+                    ),
                 }
                 for o in self.options
             ],
@@ -988,6 +1063,11 @@ class SSOCAgent:
             if o["beta_opt"]:
                 opt.beta_opt.load_state_dict(o["beta_opt"])
             opt.stats = json.loads(o["stats"])
+            if "anchor_labels" in o:  # empty here; the trainer fills it via buffers()
+                opt.anchor_labels = o["anchor_labels"].numpy().astype(np.float32)
+                frames = int(o["anchor_frame_capacity"])
+                opt.anchor = ReplayBuffer(self.observation_space, self.action_space, len(opt.anchor_labels),
+                                          frame_capacity=frames)  # fmt: skip
             if o["frozen"]:
                 opt.freeze()
             self.options.append(opt)
@@ -1006,6 +1086,9 @@ class SSOCAgent:
         out = {"replay": self.buffer}
         if self.beta_buffer is not None:
             out["beta_replay"] = self.beta_buffer
+        for i, o in enumerate(self.options, start=1):
+            if o.anchor is not None:
+                out[f"anchor{i}"] = o.anchor
         return out
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
