@@ -519,6 +519,16 @@ def test_rays_presets_and_a_tiny_training_run(tmp_path):
         # the alpha_min rule alone (no step budget), with an idle option ended after the rays' budget
         pixels = not new.startswith("corridor-rays")
         assert not pixels or (b["option_max_steps"] >= b["steps"] and b["option_idle_steps"] == 200_000)
+    # the recipe with the buffer-D anchor: the earlier-betas settings plus the anchor and the alpha_min rule alone
+    for base, new in [
+        ("corridor-rays-random-earlier-betas", "corridor-rays-random-anchored"),
+        ("corridor-earlier-betas", "corridor-anchored"),
+    ]:
+        a, b = build_config(base).to_dict(), build_config(new).to_dict()
+        changed = {k for k in a if a[k] != b[k]}
+        assert changed <= {"earlier_beta_anchor", "steps", "option_max_steps", "option_idle_steps"}
+        assert b["earlier_beta_anchor"] == 1.0 and b["earlier_beta_td"]
+        assert b["option_max_steps"] >= b["steps"] and b["option_idle_steps"] == 200_000
     tiny = dict(steps=120, learning_starts=40, batch_size=8, hidden=(16,), mlp_hidden=(16,), eval_every=0)
     tiny.update(eval_episodes=1, checkpoint_every=120, log_every=60, threads=1, option_max_steps=60)
     tiny.update(bce_rollout_transitions=60, bce_steps=5)

@@ -68,6 +68,18 @@ _EARLIER_BETAS: dict[str, Any] = {
     "refit_earlier_betas": True,
     "refit_check_episodes": 10,
 }
+# Beyond the paper (results.md, "Buffer-D anchor"): the earlier-betas recipe with earlier_beta_anchor 1: each TD step
+# of an earlier beta_{1..i} also fits its buffer D (rollouts of options 1..i alone). On pixel seed 2 TD alone starved
+# option 2 (beta_1 fell below the threshold on option 1's own crashes); with the anchor it did not. Both corridor
+# versions use the paper's stop rule alone (alpha_min; no option step budget), an option with no update ended after
+# 200k steps of its phase.
+_ANCHORED: dict[str, Any] = {
+    **_EARLIER_BETAS,
+    "earlier_beta_anchor": 1.0,
+    "steps": 3_000_000,
+    "option_max_steps": 3_000_000,
+    "option_idle_steps": 200_000,
+}
 # What turns a pixel corridor preset into its range-finder version (with env set to the ...Rays-v0 id).
 CORRIDOR_RAYS_OVERRIDES: dict[str, Any] = {
     k: _CORRIDOR_RAYS[k] for k in ("frame_stack", "encoder", "mlp_hidden", "eval_every")
@@ -120,6 +132,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "option_max_steps": 3_000_000,
         "option_idle_steps": 200_000,
     },
+    "corridor-anchored": {**_CORRIDOR, **_ANCHORED},
     "corridor-4": {**_CORRIDOR, "max_options": 4, "steps": 400_000},
     "corridor-4-no-plus-one": {**_CORRIDOR, "max_options": 4, "steps": 400_000, "inter_option_reward": False},
     # Table II - colour corridor
@@ -174,6 +187,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     "corridor-rays-random-sac": {**_CORRIDOR_RAYS_RANDOM, "algo": "sac"},
     "corridor-rays-random-d5000": {**_CORRIDOR_RAYS_RANDOM, **_COMPOSING},
     "corridor-rays-random-earlier-betas": {**_CORRIDOR_RAYS_RANDOM, **_EARLIER_BETAS},
+    "corridor-rays-random-anchored": {
+        **_CORRIDOR_RAYS_RANDOM,
+        **_ANCHORED,
+        "steps": 1_000_000,
+        "option_max_steps": 1_000_000,
+    },
     # --- External testbeds (optional extras; see docs/envs.md) ---
     # Table III - Atari River Raid: Nature-DQN CNN, discrete SAC, only the last 25 steps of each episode kept.
     "riverraid": {**_RIVERRAID, "max_options": 2, "steps": 400_000},

@@ -760,7 +760,9 @@ class SSOCAgent:
                if not (e["truncated"] and cfg.bce_success_label == "drop")]  # fmt: skip
         if not eps:
             return None, None
-        labels = np.concatenate([bce_labels(len(e["obs"]), e["failed"], cfg.gamma_beta) for e in eps]).astype(np.float32)
+        labels = np.concatenate([bce_labels(len(e["obs"]), e["failed"], cfg.gamma_beta) for e in eps]).astype(
+            np.float32
+        )
         seed = cfg.seed + 1000 * self.k + 10 + level
         return labelled_buffer(eps, labels, self.observation_space, self.action_space, seed), labels
 
