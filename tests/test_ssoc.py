@@ -653,6 +653,21 @@ def test_earlier_beta_anchor_step_against_hand_computation():
         assert torch.allclose(p, q, atol=1e-7)
 
 
+@pytest.mark.parametrize("states", ["all", "failures"])
+def test_earlier_beta_anchor_batch_reads_the_asked_states(states):
+    torch.manual_seed(0)
+    agent = _agent_with_frozen_options(
+        2, earlier_beta_td=True, earlier_beta_anchor=1.0, earlier_beta_anchor_states=states
+    )
+    one, seen = agent.options[0], []
+    get = one.anchor.get
+    one.anchor.get = lambda idx: (seen.append(np.asarray(idx)), get(idx))[1]
+    agent._earlier_beta_td(0, _batch(agent))
+    fails = one.anchor_labels[seen[0]] >= agent.cfg.beta_threshold
+    assert len(seen[0]) == agent.cfg.batch_size and fails.any()
+    assert fails.all() == (states == "failures")  # "all": balanced, half of the batch below the threshold
+
+
 def test_earlier_beta_anchor_keeps_the_failures_of_options_1_to_i():
     """TD batches that never fail (the later option saves every episode) pull beta_1 down everywhere; the anchor
     keeps it above the threshold where option 1 alone fails (buffer D's terminal states)."""

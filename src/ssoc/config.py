@@ -88,6 +88,10 @@ class RunConfig:
     # begins (their labels do not change while only option k learns), so that TD on the later options' states
     # cannot unlearn where options 1..i fail (0: no anchor)
     earlier_beta_anchor: float = 0.0
+    # Which states of buffer D that anchor reads: "all" (balanced batches, as the BCE refit) or "failures" (only
+    # those labelled >= beta_threshold: it keeps beta_{1..i} flagging where options 1..i fail, and leaves TD free to
+    # raise it elsewhere)
+    earlier_beta_anchor_states: Literal["all", "failures"] = "all"
     # When option k is done (the last one: only if it ended by alpha_min), refit every beta_{1..i}, i < k, by BCE on
     # its own rollouts plus the labels that the k options' rollouts still determine (SSOCAgent.refit_earlier_betas),
     # before beta_{1..k}'s refit
@@ -314,6 +318,7 @@ FIELD_RULES: dict[str, Rule] = {
     "beta_encoder": _only(_literal("beta_encoder"), *_SSOC),
     "earlier_beta_td": _only(_BOOL, *_SSOC),
     "earlier_beta_anchor": _only(_float(0), *_SSOC),
+    "earlier_beta_anchor_states": _only(_choice("all", "failures"), *_SSOC),
     "refit_earlier_betas": _only(_BOOL, *_SSOC),
     "discard_untrained_options": _only(_BOOL, *_SSOC),
     "option_idle_steps": _only(_int(0), *_SSOC),

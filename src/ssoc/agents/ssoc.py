@@ -727,8 +727,9 @@ class SSOCAgent:
     def _earlier_beta_td(self, i: int, b: dict) -> dict[str, float]:
         """One TD step (eq. td_update) of the frozen beta_{1..i+1} (0-based ``i``) on the beta batch ``b`` of
         option k's training: off-policy, with a_{t+1} the one options 1..i+1 would take at s_{t+1}. With
-        ``earlier_beta_anchor`` w, the step's loss is TD + w * BCE (eq. bce_loss) on a balanced batch of its
-        buffer D (rollouts of options 1..i+1 alone, whose labels option k's training does not change)."""
+        ``earlier_beta_anchor`` w, the step's loss is TD + w * BCE (eq. bce_loss) on a batch of its buffer D
+        (rollouts of options 1..i+1 alone, whose labels option k's training does not change): balanced, or only its
+        failure states (``earlier_beta_anchor_states``)."""
         cfg, opt = self.cfg, self.options[i]
         with torch.no_grad():
             next_a = self._unit(opt, self.select_actions(b["next_obs"], i + 1))
@@ -739,7 +740,11 @@ class SSOCAgent:
         td = F.binary_cross_entropy_with_logits(opt.beta(b["obs"], self._unit(opt, b["action"])), y)
         loss, out = td, {f"beta_td_loss_{i + 1}": float(td.detach())}
         if opt.anchor is not None and cfg.earlier_beta_anchor > 0:
-            idx = balanced_indices(opt.anchor_labels, cfg.batch_size, self.rng, cfg.beta_threshold)
+            labels = opt.anchor_labels
+            if cfg.earlier_beta_anchor_states == "failures" and (labels >= cfg.beta_threshold).any():
+                idx = self.rng.choice(np.flatnonzero(labels >= cfg.beta_threshold), size=cfg.batch_size)
+            else:
+                idx = balanced_indices(labels, cfg.batch_size, self.rng, cfg.beta_threshold)
             d = batch_to_tensors(opt.anchor.get(idx), self.observation_space, self.device)
             anchor = F.binary_cross_entropy_with_logits(opt.beta(d["obs"], self._unit(opt, d["action"])), d["reward"])
             loss = td + cfg.earlier_beta_anchor * anchor
