@@ -70,7 +70,8 @@ _EARLIER_BETAS: dict[str, Any] = {
 }
 # Beyond the paper (results.md, "Buffer-D anchor"): the earlier-betas recipe with earlier_beta_anchor 1: each TD step
 # of an earlier beta_{1..i} also fits its buffer D (rollouts of options 1..i alone). On pixel seed 2 TD alone starved
-# option 2 (beta_1 fell below the threshold on option 1's own crashes); with the anchor it did not. Both corridor
+# option 2 (beta_1 fell below the threshold on option 1's own crashes); with the anchor it did not. On the rays
+# mazes it passed 12 of 14 seeds, but drove fewer mazes to the end than the recipe without it (8 seeds). Both corridor
 # versions use the paper's stop rule alone (alpha_min; no option step budget), an option with no update ended after
 # 200k steps of its phase.
 _ANCHORED: dict[str, Any] = {
