@@ -71,7 +71,7 @@ from ssoc.agents.sac import SACLearner, batch_to_tensors, make_adam, polyak_upda
 from ssoc.checkpoint import write_json_atomic
 from ssoc.config import RunConfig
 from ssoc.nets import DiscreteTerminationHead, ObservationEncoder, TerminationHead, obs_to_tensors
-from ssoc.replay import ReplayBuffer
+from ssoc.replay import ReplayBuffer, _is_frame_space
 
 
 class TerminationNet(nn.Module):
@@ -233,8 +233,7 @@ def termination_accuracy(prob: np.ndarray, labels: np.ndarray, threshold: float 
 def _stack_depth(space: gym.Space) -> int:
     """Frames per stacked-frame observation (the replay's frame rings), 0 if the space has none."""
     spaces_ = space.spaces.values() if isinstance(space, gym.spaces.Dict) else [space]
-    return max((s.shape[0] for s in spaces_ if isinstance(s, gym.spaces.Box) and s.dtype == np.uint8
-                and len(s.shape) == 4), default=0)  # fmt: skip
+    return max((s.shape[0] for s in spaces_ if _is_frame_space(s)), default=0)
 
 
 def labelled_buffer(
