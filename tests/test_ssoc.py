@@ -824,9 +824,10 @@ def test_an_option_that_never_updated_is_discarded(discard, tmp_path):
     assert kept.k == 3 and "discarded" not in kept.history[-1]
 
 
-def test_option_idle_steps_ends_only_an_option_without_updates():
-    """option_idle_steps: an option k > 1 with no update after that many steps of its phase ends ("no_updates",
-    then discarded); one with an update goes on to alpha_min, and option 1 is never ended so."""
+def test_option_idle_steps_ends_an_option_that_updates_no_more():
+    """option_idle_steps N: an option k > 1 ends after N steps of its phase without an update. With none at all
+    ("no_updates") it is discarded; with updates but none in the last N steps ("idle": the earlier options stopped
+    handing it states) it is kept. Option 1 is never ended so; 0 turns the rule off."""
     agent = _agent_with_frozen_options(3, option_idle_steps=100, option_max_steps=10_000)
     agent.option_steps, agent.option_updates = 99, 0
     agent._check_finished()
@@ -837,9 +838,20 @@ def test_option_idle_steps_ends_only_an_option_without_updates():
     agent._finish_option()
     assert agent.finished and agent.k == 2 and agent.history[-1]["stop_reason"] == "no_updates"
     busy = _agent_with_frozen_options(3, option_idle_steps=100, option_max_steps=10_000)
-    busy.option_steps, busy.option_updates = 5000, 1
+    busy.option_steps, busy.option_updates, busy.last_update_step = 5000, 7, 4901
     busy._check_finished()
-    assert busy.stop_reason is None  # alpha is still above alpha_min
+    assert busy.stop_reason is None  # 99 steps since its last update; alpha is still above alpha_min
+    busy.option_steps = 5001
+    busy._check_finished()
+    assert busy.stop_reason == "idle"
+    again = _agent_with_frozen_options(1, option_idle_steps=100, option_max_steps=10_000)
+    again.cfg = busy.cfg
+    again.load_state_dict(busy.state_dict())
+    assert again.last_update_step == 4901
+    busy.cfg = dataclasses.replace(busy.cfg, bce_rollout_transitions=40, bce_steps=3)
+    busy._finish_option()
+    assert busy.finished and busy.k == 3 and "discarded" not in busy.history[-1]
+    assert busy.history[-1]["stop_reason"] == "idle" and busy.history[-1]["updates"] == 7
     first = _agent_with_frozen_options(1, option_idle_steps=100, option_max_steps=10_000)
     first.option_steps, first.option_updates = 5000, 0
     first._check_finished()
@@ -850,6 +862,21 @@ def test_option_idle_steps_ends_only_an_option_without_updates():
     assert off.stop_reason is None
     with pytest.raises(ConfigError, match="option_idle_steps needs discard_untrained_options"):
         validate_config(RunConfig(algo="ssoc", option_idle_steps=100, discard_untrained_options=False))
+
+
+def test_an_update_restarts_the_idle_count():
+    """last_update_step follows the option's own updates: the step of the phase at which the last one ran."""
+    agent = _agent_with_frozen_options(2, beta_threshold=0.0, option_idle_steps=5, option_max_steps=10_000)
+    obs = np.array([0.1, 0.5], np.float32)
+    agent.begin_episode(training=True)
+    before = (0, 0)
+    for _ in range(8):  # beta~_1 = 1 everywhere (threshold 0): option 2 acts at every step
+        agent.observe(obs, agent.act(obs), 0.0, obs, False, False, {})
+        assert agent.act_info()["new_option_acts"]
+        updated = agent.option_updates > before[0]
+        assert agent.last_update_step == (agent.option_steps if updated else before[1])
+        before = (agent.option_updates, agent.last_update_step)
+    assert agent.option_updates > 0 and agent.last_update_step == 8 and agent.stop_reason is None
 
 
 @pytest.mark.parametrize("lengths, kept", [((100.0, 50.0), False), ((50.0, 50.0), True), ((50.0, 80.0), True)])

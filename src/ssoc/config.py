@@ -103,8 +103,9 @@ class RunConfig:
     # An option (k > 1) that ends by option_max_steps without a single update (it never had learning_starts
     # transitions of its own) is discarded and the run ends with options 1..k-1: its networks are untrained
     discard_untrained_options: bool = True
-    # End an option k > 1 that has not made one update after this many steps of its phase (0: never; it then runs
-    # to option_max_steps). For the alpha_min rule alone, where such an option would never end
+    # End an option k > 1 after this many steps of its phase without an update: none yet (it is then discarded) or
+    # none since its last (the earlier options stopped handing it states; it is kept). 0: never; it then runs to
+    # option_max_steps. For the alpha_min rule alone, where such an option would never end
     option_idle_steps: int = 0
     # Keep RUN_DIR/option{k}-end.pt: the checkpoint of the episode at which option k's stop rule fired, written
     # before the refits of its end (a run branched from it replays them, or tries others)
@@ -379,7 +380,7 @@ RESUMABLE_FIELDS: dict[str, str] = {
     "video_fps": "frame rate of the videos written",
     "discard_untrained_options": "SSOC: read only when an option ends without an update",
     "refit_check_episodes": "SSOC: read only when an option ends (the refit of the earlier betas)",
-    "option_idle_steps": "SSOC: read at each step, ends only an option that has made no update (then discarded)",
+    "option_idle_steps": "SSOC: read at each step, ends an option after this many steps without an update",
     "option_end_checkpoints": "SSOC: whether a checkpoint copy is kept when an option ends; no effect on learning",
 }
 

@@ -37,7 +37,7 @@ Training option k (Algorithm 1):
   conditioned) and use a polyak target copy, as for the critics;
 * the option is finished when alpha_k < alpha_min (or after ``option_max_steps`` steps, logged; an option k > 1
   that ends so without one update is discarded and the run ends with options 1..k-1, ``discard_untrained_options``;
-  ``option_idle_steps`` ends such an option sooner);
+  ``option_idle_steps`` N ends such an option sooner, and also one whose last update lies N steps back);
 * then trajectories are rolled out with options 1..k (Algorithm 2, the run's action rule) into a buffer D of at
   most ``bce_rollout_transitions`` transitions, each labelled y_t = gamma_beta^(T-1-t) on a trajectory that
   fails after its action at step T-1 (so the failing action has y = 1, the TD solution for a fixed policy;
@@ -305,6 +305,7 @@ class SSOCAgent:
         self.option_end_pending = False
         self.option_steps = 0  # env steps while the current option trains
         self.option_updates = 0
+        self.last_update_step = 0  # option_steps at the current option's last update (0: none yet)
         self.option_start_time = time.perf_counter()
         self._option_elapsed = 0.0
         self.stop_reason: str | None = None
@@ -357,7 +358,7 @@ class SSOCAgent:
                 o.anchor, o.anchor_labels = self._anchor_buffer(level)
         self.options.append(self._make_option())
         self._make_buffers()
-        self.option_steps = self.option_updates = self.own_steps = 0
+        self.option_steps = self.option_updates = self.own_steps = self.last_update_step = 0
         self._option_elapsed = 0.0
         self.option_start_time = time.perf_counter()
         self.stop_reason = None
@@ -693,6 +694,7 @@ class SSOCAgent:
         opt.beta_opt.step()
         polyak_update(opt.beta, opt.beta_target, cfg.tau)
         self.option_updates += 1
+        self.last_update_step = self.option_steps
         m["beta_td_loss"] = float(beta_loss.detach())
         m["beta_mean"] = float(torch.sigmoid(logits.detach()).mean())
         m["option"] = float(self.k)
@@ -777,10 +779,11 @@ class SSOCAgent:
             self.stop_reason = "alpha_min"
         elif self.option_steps >= self.cfg.option_max_steps:
             self.stop_reason = "step_budget"
-        elif self.k > 1 and self.option_updates == 0 and 0 < self.cfg.option_idle_steps <= self.option_steps:
-            # option_idle_steps: the earlier options have handed it too few states to start learning; under the
-            # paper's stop rule alone (alpha_min) it would never end. discard_untrained_options drops it
-            self.stop_reason = "no_updates"
+        elif self.k > 1 and 0 < self.cfg.option_idle_steps <= self.option_steps - self.last_update_step:
+            # option_idle_steps: the earlier options have handed it too few states to start learning, or no more
+            # states since its last update (its alpha then stays where it is); under the paper's stop rule alone
+            # (alpha_min) it would never end. discard_untrained_options drops one without any update
+            self.stop_reason = "no_updates" if self.option_updates == 0 else "idle"
 
     # ------------------------------------------------------------------ finishing an option
     def _finish_option(self) -> None:
@@ -1050,6 +1053,7 @@ class SSOCAgent:
             "option_end_pending": self.option_end_pending,
             "option_steps": self.option_steps,
             "option_updates": self.option_updates,
+            "last_update_step": self.last_update_step,
             "own_steps": self.own_steps,
             "option_elapsed": time.perf_counter() - self.option_start_time + self._option_elapsed,
             "stop_reason": self.stop_reason or "",
@@ -1080,6 +1084,8 @@ class SSOCAgent:
         self.finished = bool(sd["finished"])
         self.option_end_pending = bool(sd.get("option_end_pending", False))  # absent before the eleventh session
         self.option_steps, self.option_updates = int(sd["option_steps"]), int(sd["option_updates"])
+        # absent before the thirteenth session: count an option with updates as idle from the resume on
+        self.last_update_step = int(sd.get("last_update_step", self.option_steps if self.option_updates else 0))
         self.own_steps = int(sd.get("own_steps", 0))  # absent before 2026-12-16 (those runs warm up by "env")
         self._option_elapsed = float(sd["option_elapsed"])
         self.option_start_time = time.perf_counter()
