@@ -27,10 +27,15 @@ For every trained SSOC run given:
 determine); in memory only, the run is not changed.
 ``--oracle-levels 2`` (or ``1,2``): the oracle in place of the named nested betas only (beta_{1..2} here), the
 learned classifiers elsewhere: which level's classifier costs the episode length.
+``--start-jitter J``: turn every start heading by a seeded uniform draw in +-J degrees (the corridor family's
+``start_heading_jitter_deg``). The paper's corridor has two fixed starts, so with the policy mean its evaluation
+is at most two distinct episodes, and rounding-level differences (1e-7 in the encoder's features) can change
+them; jittered starts give distinct episodes. ``--plain-paths``: the encoders' plain paths (no acting cache;
+the same values up to float rounding), to show how much a number depends on such rounding.
 
     .venv/bin/python benchmarks/ssoc_option_prefixes.py runs/rays/ssoc/seed0 [more runs or folders of seed<N>]
         [--episodes 20] [--beta-states 2000] [--switch-episodes 10] [--selection config|bottom_up|top_down|oracle]
-        [--oracle-levels 1,2] [--refit-earlier-betas] [--json out.json]
+        [--oracle-levels 1,2] [--refit-earlier-betas] [--start-jitter 3] [--plain-paths] [--json out.json]
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from ssoc.nets import plain_paths
 from ssoc.oracle import TerminationOracle, roc_auc, snapshot
 from ssoc.trainer import evaluate, load_agent
 
@@ -110,6 +116,7 @@ def prefix_rows(
                     "options": j,
                     "length_mean": float(np.mean(lens)),
                     "length_std": float(np.std(lens)),
+                    "lengths": [int(v) for v in lens],
                     "success_rate": res.get("success_rate"),
                     "option_share": (counts / max(counts.sum(), 1)).round(3).tolist(),
                 }
@@ -276,6 +283,13 @@ def main() -> None:
         help="refit beta_{1..i}, i < k, on the k options' rollouts before measuring (in memory; the run is unchanged)",
     )
     ap.add_argument("--json", type=Path, help="also write every number to this JSON file")
+    ap.add_argument(
+        "--start-jitter",
+        type=float,
+        default=0.0,
+        help="corridor family: turn each start heading by a seeded uniform draw in +-this many degrees (0: off)",
+    )
+    ap.add_argument("--plain-paths", action="store_true", help="encoders' plain paths (no acting cache)")
     ap.add_argument("--threshold", type=float, help="evaluate with this beta_threshold instead of the run's")
     ap.add_argument(
         "--actions",
@@ -285,12 +299,22 @@ def main() -> None:
         "continuations at every level and is slow)",
     )
     args = ap.parse_args()
+    paths = plain_paths() if args.plain_paths else contextlib.nullcontext()
+    with paths:
+        measure(args)
+
+
+def measure(args: argparse.Namespace) -> None:
     out = []
     for run in run_dirs(args.paths):
         cfg, agent, env = load_agent(run)
         env.close()
         if args.threshold is not None:
             cfg = dataclasses.replace(cfg, beta_threshold=args.threshold)
+            agent.cfg = cfg
+        if args.start_jitter:
+            kwargs = {**(cfg.env_kwargs or {}), "start_heading_jitter_deg": args.start_jitter}
+            cfg = dataclasses.replace(cfg, env_kwargs=kwargs)
             agent.cfg = cfg
         if cfg.algo != "ssoc":
             raise SystemExit(f"{run} is not an SSOC run ({cfg.algo})")
@@ -320,6 +344,8 @@ def main() -> None:
         if args.refit_earlier_betas:
             entry["refit_earlier_betas"] = refit
         entry["beta_threshold"] = cfg.beta_threshold
+        entry["start_heading_jitter_deg"] = args.start_jitter
+        entry["plain_paths"] = args.plain_paths
         rules = {"both": (True, False), "mean": (True,), "sampled": (False,)}[args.actions]
         entry["prefixes"] = prefix_rows(agent, cfg, episodes, args.selection, rules)
         print(f"\n{run}  selection: {sel}  ({episodes} evaluation episodes)")

@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from conftest import tiny_config
 from ssoc.trainer import Trainer
 
@@ -34,3 +36,34 @@ def test_beta_trace_reports_every_step_of_every_episode(tmp_path):
     bad = subprocess.run([sys.executable, str(script), str(tmp_path / "run"), "--level", "5"],
                          capture_output=True, text=True, timeout=300)  # fmt: skip
     assert bad.returncode != 0 and "--level 5" in bad.stderr
+
+
+def test_option_prefixes_with_jittered_starts_and_plain_paths(tmp_path):
+    """ssoc_option_prefixes.py on a tiny rays-corridor run: one row per prefix and action rule, the per-episode
+    lengths, and the evaluation settings in the JSON. Without jitter the corridor's two fixed starts and the
+    policy mean give at most two distinct episodes."""
+    from ssoc.presets import build_config
+
+    tiny = dict(steps=120, learning_starts=40, batch_size=8, hidden=(16,), mlp_hidden=(16,), eval_every=0)
+    tiny.update(eval_episodes=1, checkpoint_every=120, log_every=60, threads=1, option_max_steps=60)
+    tiny.update(bce_rollout_transitions=60, bce_steps=5)
+    t = Trainer(build_config("corridor-rays", tiny), tmp_path / "run", progress=False)
+    t.train()
+    t.close()
+    script = ROOT / "benchmarks" / "ssoc_option_prefixes.py"
+    for extra in ([], ["--start-jitter", "10", "--plain-paths"]):
+        out = tmp_path / f"prefix{len(extra)}.json"
+        res = subprocess.run(
+            [sys.executable, str(script), str(tmp_path / "run"), "--episodes", "6", "--actions", "mean",
+             "--json", str(out), *extra],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+        assert res.returncode == 0, res.stderr
+        (entry,) = json.loads(out.read_text())
+        assert entry["start_heading_jitter_deg"] == (10.0 if extra else 0.0) and entry["plain_paths"] == bool(extra)
+        k = len(entry["prefixes"])
+        assert k >= 1 and [r["options"] for r in entry["prefixes"]] == list(range(1, k + 1))
+        for r in entry["prefixes"]:
+            assert len(r["lengths"]) == 6 and abs(np.mean(r["lengths"]) - r["length_mean"]) < 1e-9
+            if not extra:
+                assert len(set(r["lengths"])) <= 2

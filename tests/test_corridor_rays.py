@@ -536,3 +536,36 @@ def test_rays_presets_and_a_tiny_training_run(tmp_path):
     trainer.train()
     trainer.close()
     assert (tmp_path / "run" / "summary.json").is_file()
+
+
+def test_start_heading_jitter_turns_the_start_within_its_bound():
+    """start_heading_jitter_deg: each reset turns the start heading by a seeded uniform draw within +-J degrees
+    and moves nothing else; J = 0 (the paper's fixed starts) draws nothing, so its episodes are those of before."""
+    plain = gym.make("ssoc/CorridorRays-v0", start=0).unwrapped
+    jittered = gym.make("ssoc/CorridorRays-v0", start=0, start_heading_jitter_deg=5.0).unwrapped
+    plain.reset(seed=3)
+    x0, y0, h0 = plain.pose
+    turns = []
+    for seed in range(20):
+        jittered.reset(seed=seed)
+        x, y, h = jittered.pose
+        assert (x, y) == (x0, y0)
+        turns.append(math.degrees(h - h0))
+    assert max(abs(t) for t in turns) <= 5.0 and len({round(t, 9) for t in turns}) == 20
+    jittered.reset(seed=7)
+    again = jittered.pose
+    jittered.reset(seed=7)
+    assert jittered.pose == again  # seeded
+    env = gym.make("ssoc/CorridorRays-v0").unwrapped
+    for seed in range(5):  # J = 0: the reset draws the start cell and nothing more
+        env.reset(seed=seed)
+        ref = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
+        ref.integers(len(env.layout.starts))
+        assert env.np_random.bit_generator.state == ref.bit_generator.state
+        jittered.reset(seed=seed)  # its start is fixed (start=0): one draw, the turn
+        ref = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
+        ref.uniform(-1.0, 1.0)
+        assert jittered.np_random.bit_generator.state == ref.bit_generator.state
+    for bad in (-1.0, 46.0, True, "3"):
+        with pytest.raises(ValueError, match="start_heading_jitter_deg must be a number in"):
+            gym.make("ssoc/CorridorRays-v0", start_heading_jitter_deg=bad)

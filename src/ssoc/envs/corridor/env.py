@@ -103,6 +103,10 @@ class CorridorEnv(gym.Env):
         observation: ``"image"`` (the camera) or ``"rays"`` (range finders, see above).
         n_rays: number of rays with ``observation="rays"``.
         ray_range: the rays' length in metres (default 8 m: 4 cells of the default 2 m corridor).
+        start_heading_jitter_deg: turn the start heading by a uniform draw in +-this many degrees at each reset
+            (from the env's RNG; 0, the paper's setting, draws nothing). The paper's corridor starts at one of
+            two fixed poses, so a deterministic policy drives at most two distinct episodes there; a small
+            jitter makes evaluation episodes distinct (not part of the paper's protocol).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -134,6 +138,7 @@ class CorridorEnv(gym.Env):
         observation: str = "image",
         n_rays: int = 16,
         ray_range: float = 8.0,
+        start_heading_jitter_deg: float = 0.0,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
@@ -153,6 +158,10 @@ class CorridorEnv(gym.Env):
         if not (isinstance(ray_range, int | float) and math.isfinite(ray_range) and ray_range > 0):
             raise ValueError(f"ray_range must be a positive number of metres, got {ray_range!r}")
         self.ray_range = float(ray_range)
+        jitter = start_heading_jitter_deg
+        if not (isinstance(jitter, int | float) and not isinstance(jitter, bool) and 0 <= jitter <= 45):
+            raise ValueError(f"start_heading_jitter_deg must be a number in [0, 45], got {jitter!r}")
+        self.start_heading_jitter_deg = float(jitter)
         i = np.arange(self.n_rays)
         self.ray_angles = np.radians(self.fov_deg / 2 - (i + 0.5) * self.fov_deg / self.n_rays)
         """Ray angles relative to the heading (radians, counter-clockwise positive; ray 0 leftmost)."""
@@ -344,7 +353,10 @@ class CorridorEnv(gym.Env):
         self.plan = plan
         self._apply_plan(plan)
         x, y = lay.cell_center(start)
-        self._pose = (x, y, plan.heading)
+        heading = plan.heading
+        if self.start_heading_jitter_deg > 0:
+            heading += math.radians(float(self.np_random.uniform(-1.0, 1.0)) * self.start_heading_jitter_deg)
+        self._pose = (x, y, heading)
         self._cell = start
         self._traj = [(x, y)]
         self._steps = 0
