@@ -67,3 +67,14 @@ def test_option_prefixes_with_jittered_starts_and_plain_paths(tmp_path):
             assert len(r["lengths"]) == 6 and abs(np.mean(r["lengths"]) - r["length_mean"]) < 1e-9
             if not extra:
                 assert len(set(r["lengths"])) <= 2
+    out = tmp_path / "rounding.json"
+    res = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "ssoc_rounding_sensitivity.py"), str(tmp_path / "run"),
+         "--episodes", "2", "--json", str(out)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    data = json.loads(out.read_text())
+    # an MLP encoder has no acting cache: both paths compute the same bits, and all four evaluations agree
+    assert data["paths"]["max_abs_diff"] == {"features": 0.0, "action": 0.0, "beta": 0.0}
+    assert len({tuple(r["lengths"]) for r in data["evaluations"]}) == 1 and len(data["evaluations"]) == 4
