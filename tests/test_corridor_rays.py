@@ -550,7 +550,8 @@ def test_start_heading_jitter_turns_the_start_within_its_bound():
         jittered.reset(seed=seed)
         x, y, h = jittered.pose
         assert (x, y) == (x0, y0)
-        turns.append(math.degrees(h - h0))
+        turns.append(math.degrees(math.remainder(h - h0, 2 * math.pi)))
+        assert -math.pi <= h <= math.pi
     assert max(abs(t) for t in turns) <= 5.0 and len({round(t, 9) for t in turns}) == 20
     jittered.reset(seed=7)
     again = jittered.pose

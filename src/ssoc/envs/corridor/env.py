@@ -355,7 +355,8 @@ class CorridorEnv(gym.Env):
         x, y = lay.cell_center(start)
         heading = plan.heading
         if self.start_heading_jitter_deg > 0:
-            heading += math.radians(float(self.np_random.uniform(-1.0, 1.0)) * self.start_heading_jitter_deg)
+            turn = math.radians(float(self.np_random.uniform(-1.0, 1.0)) * self.start_heading_jitter_deg)
+            heading = math.remainder(heading + turn, 2 * math.pi)
         self._pose = (x, y, heading)
         self._cell = start
         self._traj = [(x, y)]
