@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -36,6 +38,19 @@ def tiny_config(**overrides) -> RunConfig:
     )
     base.update(overrides)
     return RunConfig.from_dict(base)
+
+
+def train_tiny_rays_ssoc(run_dir) -> Path:  # noqa: ANN001
+    """Train SSOC with preset ``corridor-rays`` at tiny sizes (120 steps, options of 60) into ``run_dir``."""
+    from ssoc.presets import build_config
+
+    tiny = dict(steps=120, learning_starts=40, batch_size=8, hidden=(16,), mlp_hidden=(16,), eval_every=0)
+    tiny.update(eval_episodes=1, checkpoint_every=120, log_every=60, threads=1, option_max_steps=60)
+    tiny.update(bce_rollout_transitions=60, bce_steps=5)
+    trainer = Trainer(build_config("corridor-rays", tiny), run_dir, progress=False)
+    trainer.train()
+    trainer.close()
+    return Path(run_dir)
 
 
 def full_and_resumed(cfg: RunConfig, tmp_path, stop_after: int) -> tuple[Trainer, Trainer]:  # noqa: ANN001

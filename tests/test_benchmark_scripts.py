@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from conftest import tiny_config
+from conftest import tiny_config, train_tiny_rays_ssoc
 from ssoc.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,14 +42,7 @@ def test_option_prefixes_with_jittered_starts_and_plain_paths(tmp_path):
     """ssoc_option_prefixes.py on a tiny rays-corridor run: one row per prefix and action rule, the per-episode
     lengths, and the evaluation settings in the JSON. Without jitter the corridor's two fixed starts and the
     policy mean give at most two distinct episodes."""
-    from ssoc.presets import build_config
-
-    tiny = dict(steps=120, learning_starts=40, batch_size=8, hidden=(16,), mlp_hidden=(16,), eval_every=0)
-    tiny.update(eval_episodes=1, checkpoint_every=120, log_every=60, threads=1, option_max_steps=60)
-    tiny.update(bce_rollout_transitions=60, bce_steps=5)
-    t = Trainer(build_config("corridor-rays", tiny), tmp_path / "run", progress=False)
-    t.train()
-    t.close()
+    train_tiny_rays_ssoc(tmp_path / "run")
     script = ROOT / "benchmarks" / "ssoc_option_prefixes.py"
     for extra in ([], ["--start-jitter", "10", "--plain-paths"]):
         out = tmp_path / f"prefix{len(extra)}.json"

@@ -486,8 +486,8 @@ def test_rays_only_reactive_driver_completes_random_layouts():
 
 
 def test_rays_presets_and_a_tiny_training_run(tmp_path):
+    from conftest import train_tiny_rays_ssoc
     from ssoc.presets import DEFAULT_PRESET_FOR_ENV, build_config
-    from ssoc.trainer import Trainer
 
     for name, algo in [("corridor-rays", "ssoc"), ("corridor-rays-sac", "sac"), ("corridor-rays-soc", "soc")]:
         cfg = build_config(name)
@@ -529,13 +529,7 @@ def test_rays_presets_and_a_tiny_training_run(tmp_path):
         assert changed <= {"earlier_beta_anchor", "steps", "option_max_steps", "option_idle_steps"}
         assert b["earlier_beta_anchor"] == 1.0 and b["earlier_beta_td"]
         assert b["option_max_steps"] >= b["steps"] and b["option_idle_steps"] == 200_000
-    tiny = dict(steps=120, learning_starts=40, batch_size=8, hidden=(16,), mlp_hidden=(16,), eval_every=0)
-    tiny.update(eval_episodes=1, checkpoint_every=120, log_every=60, threads=1, option_max_steps=60)
-    tiny.update(bce_rollout_transitions=60, bce_steps=5)
-    trainer = Trainer(build_config("corridor-rays", tiny), tmp_path / "run", progress=False)
-    trainer.train()
-    trainer.close()
-    assert (tmp_path / "run" / "summary.json").is_file()
+    assert (train_tiny_rays_ssoc(tmp_path / "run") / "summary.json").is_file()
 
 
 def test_start_heading_jitter_turns_the_start_within_its_bound():
