@@ -63,6 +63,8 @@ def test_train_eval_roundtrip_and_bad_checkpoint(tmp_path, capsys):
     capsys.readouterr()
     assert main(["eval", str(out), "--option-figures"]) == 2
     assert "--option-figures needs an SSOC run" in capsys.readouterr().err
+    assert main(["eval", str(out), "--start-jitter", "3"]) == 2
+    assert "--start-jitter needs a corridor-family env" in capsys.readouterr().err
     assert main(["train", "--resume", str(out), "--steps", "80", "--no-progress"]) == 0
     info = json.loads((out / "config.json").read_text())
     assert info["config"]["steps"] == 80  # config.json follows the new budget
@@ -74,6 +76,22 @@ def test_train_eval_roundtrip_and_bad_checkpoint(tmp_path, capsys):
     assert main(["eval", str(out)]) == 2
     assert "unreadable checkpoint" in capsys.readouterr().err
     assert main(["eval", str(tmp_path / "nothing")]) == 2
+
+
+def test_eval_with_jittered_starts_writes_its_own_file(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--preset", "corridor-rays-sac", "--steps", "40", "--out", str(out), *TINY]) == 0
+    assert main(["eval", str(out), "--episodes", "6", "--actions", "mean"]) == 0
+    fixed = json.loads((out / "eval-mean.json").read_text())
+    assert len({r["length"] for r in fixed["per_episode"]}) <= 2  # two fixed starts, the policy mean
+    assert main(["eval", str(out), "--episodes", "6", "--actions", "mean", "--start-jitter", "5"]) == 0
+    res = json.loads((out / "eval-mean-jitter5.json").read_text())
+    assert res["start_heading_jitter_deg"] == 5.0 and len(res["per_episode"]) == 6
+    assert json.loads((out / "eval-mean.json").read_text()) == fixed
+    assert json.loads((out / "config.json").read_text())["config"]["env_kwargs"] == {}  # the run is unchanged
+    capsys.readouterr()
+    assert main(["eval", str(out), "--start-jitter", "50"]) == 2
+    assert "--start-jitter must be in [0, 45]" in capsys.readouterr().err
 
 
 def test_presets_and_envs_listing(capsys):

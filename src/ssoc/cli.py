@@ -62,6 +62,15 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="SSOC runs: also write options.json, option_map.png (corridor family) and options.mp4 into RUN_DIR",
     )
+    p.add_argument(
+        "--start-jitter",
+        type=float,
+        default=0.0,
+        metavar="DEG",
+        help="corridor family: turn each start heading by a seeded uniform draw in +-DEG degrees (the env's "
+        "start_heading_jitter_deg; the paper's two fixed starts give a deterministic policy two distinct "
+        "episodes); the results go to eval[-ACTIONS]-jitterDEG.json",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -274,13 +283,23 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise UserError("--episodes must be >= 1")
+    if not 0 <= args.start_jitter <= 45:
+        raise UserError(f"--start-jitter must be in [0, 45] degrees, got {args.start_jitter}")
     deterministic = {"config": None, "mean": True, "sample": False}[args.actions]
     cfg, agent, env = load_agent(args.run_dir, args.device, eval_deterministic=deterministic)
     env.close()
     if args.option_figures and cfg.algo != "ssoc":
         raise UserError(f"--option-figures needs an SSOC run; {args.run_dir} holds {cfg.algo!r}")
+    name = "eval" if args.actions == "config" else f"eval-{args.actions}"
+    if args.start_jitter:
+        if not cfg.env.startswith("ssoc/Corridor"):
+            raise UserError(f"--start-jitter needs a corridor-family env; {args.run_dir} runs {cfg.env}")
+        cfg.env_kwargs = {**cfg.env_kwargs, "start_heading_jitter_deg": args.start_jitter}
+        name += f"-jitter{args.start_jitter:g}"
     res = {**evaluate(agent, cfg, args.episodes, video=args.video), "deterministic": cfg.eval_deterministic}
-    name = "eval.json" if args.actions == "config" else f"eval-{args.actions}.json"
+    if args.start_jitter:
+        res["start_heading_jitter_deg"] = args.start_jitter
+    name += ".json"
     write_json_atomic(Path(args.run_dir) / name, res)
     msg = f"return {res['return_mean']:.3f} +- {res['return_std']:.3f}, length {res['length_mean']:.1f}"
     if "success_rate" in res:
