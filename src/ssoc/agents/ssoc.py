@@ -742,8 +742,10 @@ class SSOCAgent:
         loss, out = td, {f"beta_td_loss_{i + 1}": float(td.detach())}
         if opt.anchor is not None and cfg.earlier_beta_anchor > 0:
             labels = opt.anchor_labels
-            if cfg.earlier_beta_anchor_states == "failures" and (labels >= cfg.beta_threshold).any():
-                idx = self.rng.choice(np.flatnonzero(labels >= cfg.beta_threshold), size=cfg.batch_size)
+            only_failures = cfg.earlier_beta_anchor_states == "failures"
+            failures = np.flatnonzero(labels >= cfg.beta_threshold) if only_failures else []
+            if len(failures):
+                idx = self.rng.choice(failures, size=cfg.batch_size)
             else:
                 idx = balanced_indices(labels, cfg.batch_size, self.rng, cfg.beta_threshold)
             d = batch_to_tensors(opt.anchor.get(idx), self.observation_space, self.device)
