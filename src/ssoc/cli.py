@@ -279,12 +279,13 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from ssoc.checkpoint import write_json_atomic
+    from ssoc.envs.corridor.env import MAX_START_HEADING_JITTER_DEG as top
     from ssoc.trainer import evaluate, load_agent
 
     if args.episodes < 1:
         raise UserError("--episodes must be >= 1")
-    if not 0 <= args.start_jitter <= 45:
-        raise UserError(f"--start-jitter must be in [0, 45] degrees, got {args.start_jitter}")
+    if not 0 <= args.start_jitter <= top:  # before loading anything: the env would refuse it only in evaluate()
+        raise UserError(f"--start-jitter must be in [0, {top:g}] degrees, got {args.start_jitter}")
     deterministic = {"config": None, "mean": True, "sample": False}[args.actions]
     cfg, agent, env = load_agent(args.run_dir, args.device, eval_deterministic=deterministic)
     env.close()

@@ -49,6 +49,7 @@ __all__ = ["CorridorArrowsEnv", "CorridorColorEnv", "CorridorEnv", "CorridorInst
 
 _RANDOM = "random"
 OBSERVATIONS = ("image", "rays")
+MAX_START_HEADING_JITTER_DEG = 45.0  # the largest start_heading_jitter_deg
 _STATE_VERSION = 1
 _CUE_CODES = {"green": 1, "red": 2}
 
@@ -159,8 +160,9 @@ class CorridorEnv(gym.Env):
             raise ValueError(f"ray_range must be a positive number of metres, got {ray_range!r}")
         self.ray_range = float(ray_range)
         jitter = start_heading_jitter_deg
-        if not (isinstance(jitter, int | float) and not isinstance(jitter, bool) and 0 <= jitter <= 45):
-            raise ValueError(f"start_heading_jitter_deg must be a number in [0, 45], got {jitter!r}")
+        top = MAX_START_HEADING_JITTER_DEG
+        if not (isinstance(jitter, int | float) and not isinstance(jitter, bool) and 0 <= jitter <= top):
+            raise ValueError(f"start_heading_jitter_deg must be a number in [0, {top:g}], got {jitter!r}")
         self.start_heading_jitter_deg = float(jitter)
         i = np.arange(self.n_rays)
         self.ray_angles = np.radians(self.fov_deg / 2 - (i + 0.5) * self.fov_deg / self.n_rays)
