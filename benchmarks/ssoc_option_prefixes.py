@@ -50,6 +50,8 @@ from typing import Any
 
 import numpy as np
 
+from ssoc.config import with_start_jitter
+from ssoc.errors import UserError
 from ssoc.nets import plain_paths
 from ssoc.oracle import TerminationOracle, roc_auc, snapshot
 from ssoc.trainer import evaluate, load_agent
@@ -300,8 +302,11 @@ def main() -> None:
     )
     args = ap.parse_args()
     paths = plain_paths() if args.plain_paths else contextlib.nullcontext()
-    with paths:
-        measure(args)
+    try:
+        with paths:
+            measure(args)
+    except UserError as e:
+        raise SystemExit(f"error: {e}") from None
 
 
 def measure(args: argparse.Namespace) -> None:
@@ -313,8 +318,7 @@ def measure(args: argparse.Namespace) -> None:
             cfg = dataclasses.replace(cfg, beta_threshold=args.threshold)
             agent.cfg = cfg
         if args.start_jitter:
-            kwargs = {**(cfg.env_kwargs or {}), "start_heading_jitter_deg": args.start_jitter}
-            cfg = dataclasses.replace(cfg, env_kwargs=kwargs)
+            cfg = with_start_jitter(cfg, args.start_jitter)
             agent.cfg = cfg
         if cfg.algo != "ssoc":
             raise SystemExit(f"{run} is not an SSOC run ({cfg.algo})")

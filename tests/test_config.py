@@ -7,11 +7,14 @@ from ssoc.config import (
     RunConfig,
     apply_overrides,
     apply_resume_overrides,
+    check_start_jitter,
     field_names,
     parse_set_args,
     unread_fields,
     validate_config,
+    with_start_jitter,
 )
+from ssoc.errors import UserError
 from ssoc.presets import PRESETS, build_config
 
 
@@ -123,3 +126,19 @@ def test_unread_fields_are_those_set_away_from_the_defaults_for_other_algorithms
     ssoc = apply_overrides(RunConfig(), {"train_every": 4, "max_options": 2})
     assert unread_fields(ssoc, ["train_every", "max_options"]) == ["train_every"]
     assert FIELD_RULES["alpha_min"].algos == ("ssoc",) and FIELD_RULES["lr"].algos is None
+
+
+def test_with_start_jitter_copies_the_config_and_refuses_bad_input():
+    """The one place that turns a run's corridor starts by +-J degrees for evaluation (``ssoc eval`` and the
+    option-prefix script both use it): a copy with the other env kwargs kept, the run's own config untouched."""
+    cfg = RunConfig(env="ssoc/CorridorRays-v0", env_kwargs={"start": 0})
+    jittered = with_start_jitter(cfg, 3)
+    assert jittered.env_kwargs == {"start": 0, "start_heading_jitter_deg": 3.0}
+    assert cfg.env_kwargs == {"start": 0} and jittered is not cfg
+    assert with_start_jitter(cfg, 0) is cfg
+    for bad in (-1, 45.5, True, "3"):
+        with pytest.raises(UserError, match=r"--start-jitter must be in \[0, 45\] degrees"):
+            with_start_jitter(cfg, bad)
+    assert check_start_jitter(45) == 45.0
+    with pytest.raises(UserError, match="--start-jitter needs a corridor-family env; the run uses Pendulum-v1"):
+        with_start_jitter(RunConfig(env="Pendulum-v1", algo="sac"), 3)

@@ -279,13 +279,12 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from ssoc.checkpoint import write_json_atomic
-    from ssoc.envs.corridor.env import MAX_START_HEADING_JITTER_DEG as top
+    from ssoc.config import check_start_jitter, with_start_jitter
     from ssoc.trainer import evaluate, load_agent
 
     if args.episodes < 1:
         raise UserError("--episodes must be >= 1")
-    if not 0 <= args.start_jitter <= top:  # before loading anything: the env would refuse it only in evaluate()
-        raise UserError(f"--start-jitter must be in [0, {top:g}] degrees, got {args.start_jitter}")
+    check_start_jitter(args.start_jitter)  # before loading anything: the env would refuse it only in evaluate()
     deterministic = {"config": None, "mean": True, "sample": False}[args.actions]
     cfg, agent, env = load_agent(args.run_dir, args.device, eval_deterministic=deterministic)
     env.close()
@@ -293,9 +292,10 @@ def cmd_eval(args: argparse.Namespace) -> int:
         raise UserError(f"--option-figures needs an SSOC run; {args.run_dir} holds {cfg.algo!r}")
     name = "eval" if args.actions == "config" else f"eval-{args.actions}"
     if args.start_jitter:
-        if not cfg.env.startswith("ssoc/Corridor"):
-            raise UserError(f"--start-jitter needs a corridor-family env; {args.run_dir} runs {cfg.env}")
-        cfg.env_kwargs = {**cfg.env_kwargs, "start_heading_jitter_deg": args.start_jitter}
+        jittered = with_start_jitter(cfg, args.start_jitter)
+        if getattr(agent, "cfg", None) is cfg:  # agents that hold the run's config (SSOC, HER) see the same starts
+            agent.cfg = jittered
+        cfg = jittered
         name += f"-jitter{args.start_jitter:g}"
     res = {**evaluate(agent, cfg, args.episodes, video=args.video), "deterministic": cfg.eval_deterministic}
     if args.start_jitter:

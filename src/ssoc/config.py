@@ -455,6 +455,28 @@ def validate_config(cfg: RunConfig) -> RunConfig:
     return cfg
 
 
+def check_start_jitter(degrees: float) -> float:
+    """``degrees`` as a start-heading jitter bound, or a one-line UserError (checkable before a run is loaded)."""
+    from ssoc.envs.corridor.env import MAX_START_HEADING_JITTER_DEG as top
+
+    if isinstance(degrees, bool) or not isinstance(degrees, int | float) or not 0 <= degrees <= top:
+        raise UserError(f"--start-jitter must be in [0, {top:g}] degrees, got {degrees}")
+    return float(degrees)
+
+
+def with_start_jitter(cfg: RunConfig, degrees: float) -> RunConfig:
+    """A copy of ``cfg`` whose corridor starts turn by a seeded draw in +-``degrees`` (``start_heading_jitter_deg``).
+
+    For evaluating a trained run on distinct episodes; ``degrees == 0`` returns ``cfg`` itself. Refuses envs outside
+    the corridor family, which have no such start."""
+    degrees = check_start_jitter(degrees)
+    if not degrees:
+        return cfg
+    if not cfg.env.startswith("ssoc/Corridor"):
+        raise UserError(f"--start-jitter needs a corridor-family env; the run uses {cfg.env}")
+    return dataclasses.replace(cfg, env_kwargs={**(cfg.env_kwargs or {}), "start_heading_jitter_deg": degrees})
+
+
 def unread_fields(cfg: RunConfig, names: Iterable[str]) -> list[str]:
     """The fields among ``names`` that ``cfg.algo`` does not read and that differ from their defaults."""
     default = RunConfig()
