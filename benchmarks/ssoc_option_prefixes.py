@@ -24,7 +24,7 @@ For every trained SSOC run given:
 2026-12-16), ``top_down`` (the rule before), or ``oracle`` (the oracle in place of every beta~).
 ``--refit-earlier-betas``: before measuring, refit the run's beta_{1..i}, i < k, by
 ``SSOCAgent.refit_earlier_betas`` (the paper's rollout labels plus the labels that rollouts of all k options still
-determine); in memory only, the run is not changed.
+determine); in memory only, the run is not changed. ``--refit-levels 2``: refit only beta_{1..2}.
 ``--oracle-levels 2`` (or ``1,2``): the oracle in place of the named nested betas only (beta_{1..2} here), the
 learned classifiers elsewhere: which level's classifier costs the episode length.
 ``--start-jitter J``: turn every start heading by a seeded uniform draw in +-J degrees (the corridor family's
@@ -35,7 +35,8 @@ the same values up to float rounding), to show how much a number depends on such
 
     .venv/bin/python benchmarks/ssoc_option_prefixes.py runs/rays/ssoc/seed0 [more runs or folders of seed<N>]
         [--episodes 20] [--beta-states 2000] [--switch-episodes 10] [--selection config|bottom_up|top_down|oracle]
-        [--oracle-levels 1,2] [--refit-earlier-betas] [--start-jitter 3] [--plain-paths] [--json out.json]
+        [--oracle-levels 1,2] [--refit-earlier-betas [--refit-levels 2]] [--start-jitter 3] [--plain-paths]
+        [--json out.json]
 """
 
 from __future__ import annotations
@@ -284,6 +285,10 @@ def main() -> None:
         action="store_true",
         help="refit beta_{1..i}, i < k, on the k options' rollouts before measuring (in memory; the run is unchanged)",
     )
+    ap.add_argument(
+        "--refit-levels",
+        help="with --refit-earlier-betas: refit only these nested betas, e.g. 2 for beta_{1..2} (default: all)",
+    )
     ap.add_argument("--json", type=Path, help="also write every number to this JSON file")
     ap.add_argument(
         "--start-jitter",
@@ -301,6 +306,8 @@ def main() -> None:
         "continuations at every level and is slow)",
     )
     args = ap.parse_args()
+    if args.refit_levels and not args.refit_earlier_betas:
+        ap.error("--refit-levels needs --refit-earlier-betas")
     paths = plain_paths() if args.plain_paths else contextlib.nullcontext()
     try:
         with paths:
@@ -334,8 +341,12 @@ def measure(args: argparse.Namespace) -> None:
             import torch
 
             torch.manual_seed(cfg.seed)
-            refit = agent.refit_earlier_betas()
-            sel += ", earlier betas refit"
+            levels = [int(v) for v in args.refit_levels.split(",")] if args.refit_levels else None
+            try:
+                refit = agent.refit_earlier_betas(levels)
+            except ValueError as e:
+                raise SystemExit(f"--refit-levels: {e}") from None
+            sel += ", earlier betas refit" + (f" (levels {sorted(set(levels))})" if levels else "")
         if args.oracle_levels:
             if args.selection == "oracle":
                 raise SystemExit("--oracle-levels mixes the oracle with learned betas: not with --selection oracle")

@@ -758,6 +758,22 @@ def test_refit_earlier_betas_changes_only_earlier_betas():
         assert all(torch.equal(p, q) for p, q in zip(policies[i], o.learner.parameters(), strict=True))
 
 
+def test_refit_earlier_betas_can_refit_one_level():
+    """levels=[2] refits beta_{1..2} alone: beta_1 (and every policy) stays as it was; bad levels are refused."""
+    torch.manual_seed(0)
+    agent = _agent_with_frozen_options(3, bce_rollout_transitions=60, bce_steps=5)
+    agent.current.freeze()
+    betas = [[p.clone() for p in o.beta.parameters()] for o in agent.options]
+    stats = agent.refit_earlier_betas(levels=[2])
+    assert set(stats) == {"refit_beta_2"}
+    for i, o in enumerate(agent.options):
+        changed = any(not torch.equal(p, q) for p, q in zip(betas[i], o.beta.parameters(), strict=True))
+        assert changed == (i == 1), i
+    for bad in ([0], [3], [1, 4]):
+        with pytest.raises(ValueError, match=r"levels must lie in 1..2"):
+            agent.refit_earlier_betas(levels=bad)
+
+
 def test_refit_earlier_betas_runs_when_an_option_ends():
     agent = _agent_with_frozen_options(2, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True)
     agent.cfg = dataclasses.replace(agent.cfg, max_options=3)  # option 2 is not the last one

@@ -57,6 +57,7 @@ from __future__ import annotations
 import copy
 import json
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -958,12 +959,18 @@ class SSOCAgent:
             ys.append(y)
         return self._buffer_d(obs, acts, ys)
 
-    def refit_earlier_betas(self) -> dict[str, Any]:
+    def refit_earlier_betas(self, levels: Iterable[int] | None = None) -> dict[str, Any]:
         """``refit_earlier_betas``: refit every beta_{1..i}, i < k, by BCE on the paper's data (rollouts of
         options 1..i) joined with the labels that rollouts of all k options still determine
         (:func:`segment_labels`): the states the later options bring it to. Held out: those labels on fresh
-        rollouts of the k options, where beta_{1..i} is asked at execution."""
+        rollouts of the k options, where beta_{1..i} is asked at execution.
+
+        ``levels`` (default: all, 1..k-1) refits only those nested betas, lowest first; the check
+        (``refit_check_episodes``) judges them together."""
         cfg = self.cfg
+        todo = sorted(set(range(1, self.k) if levels is None else levels))
+        if not all(1 <= level < self.k for level in todo):
+            raise ValueError(f"levels must lie in 1..{self.k - 1} (the betas before option {self.k}), got {todo}")
         n = cfg.bce_rollout_transitions
         check_seeds = [int(self.rng.integers(2**31 - 1)) for _ in range(cfg.refit_check_episodes)]
         if check_seeds:  # what the check compares with, and what it puts back
@@ -974,7 +981,7 @@ class SSOCAgent:
         shared = self.rollout(n)
         held_eps = self.rollout(max(n // 4, 50))
         out: dict[str, Any] = {}
-        for level in range(1, self.k):
+        for level in todo:
             opt = self.options[level - 1]
             own = self._dataset(self.rollout(n, level))
             seg = self._segment_dataset(shared, level)
