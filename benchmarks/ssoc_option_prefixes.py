@@ -341,8 +341,8 @@ def measure(args: argparse.Namespace) -> None:
             import torch
 
             torch.manual_seed(cfg.seed)
-            levels = [int(v) for v in args.refit_levels.split(",")] if args.refit_levels else None
             try:
+                levels = [int(v) for v in args.refit_levels.split(",")] if args.refit_levels else None
                 refit = agent.refit_earlier_betas(levels)
             except ValueError as e:
                 raise SystemExit(f"--refit-levels: {e}") from None
