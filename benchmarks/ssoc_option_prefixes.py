@@ -341,12 +341,17 @@ def measure(args: argparse.Namespace) -> None:
             import torch
 
             torch.manual_seed(cfg.seed)
-            try:
-                levels = [int(v) for v in args.refit_levels.split(",")] if args.refit_levels else None
-                refit = agent.refit_earlier_betas(levels)
-            except ValueError as e:
-                raise SystemExit(f"--refit-levels: {e}") from None
-            sel += ", earlier betas refit" + (f" (levels {sorted(set(levels))})" if levels else "")
+            levels = None
+            if args.refit_levels:
+                try:
+                    levels = sorted({int(v) for v in args.refit_levels.split(",")})
+                except ValueError:
+                    raise SystemExit(f"--refit-levels {args.refit_levels}: integers, e.g. 1,2") from None
+                if not all(1 <= level < agent.k for level in levels):
+                    bad = f"--refit-levels {args.refit_levels}"
+                    raise SystemExit(f"{bad}: {run} refits betas 1..{agent.k - 1} (those before option {agent.k})")
+            refit = agent.refit_earlier_betas(levels)  # its own errors are not the user's input: left to surface
+            sel += ", earlier betas refit" + (f" (levels {levels})" if levels else "")
         if args.oracle_levels:
             if args.selection == "oracle":
                 raise SystemExit("--oracle-levels mixes the oracle with learned betas: not with --selection oracle")
