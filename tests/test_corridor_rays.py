@@ -526,8 +526,8 @@ def test_rays_presets_and_a_tiny_training_run(tmp_path):
     ]:
         a, b = build_config(base).to_dict(), build_config(new).to_dict()
         changed = {k for k in a if a[k] != b[k]}
-        assert changed <= {"earlier_beta_anchor", "steps", "option_max_steps", "option_idle_steps"}
-        assert b["earlier_beta_anchor"] == 1.0 and b["earlier_beta_td"]
+        assert changed <= {"earlier_beta_anchor", "steps", "option_max_steps", "option_idle_steps", "refit_check_scope"}
+        assert b["earlier_beta_anchor"] == 1.0 and b["earlier_beta_td"] and b["refit_check_scope"] == "per_level"
         assert b["option_max_steps"] >= b["steps"] and b["option_idle_steps"] == 200_000
     assert (train_tiny_rays_ssoc(tmp_path / "run") / "summary.json").is_file()
 

@@ -916,6 +916,40 @@ def test_refit_check_undoes_a_refit_that_shortens_the_episodes(lengths, kept):
     assert same == (not kept) and same_t == (not kept)
 
 
+def test_refit_check_per_level_keeps_the_level_that_lengthens():
+    """refit_check_scope="per_level": beta_1 is refit and checked first, then beta_{1..2} on its own. Here beta_1's
+    refit shortens the episodes (undone) and beta_{1..2}'s lengthens them (kept); checked together, beta_1's loss
+    would have undone both. Four checks, each paired on its own held-out starts."""
+    torch.manual_seed(0)
+    agent = _agent_with_frozen_options(
+        3, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True, refit_check_episodes=2,
+        refit_check_scope="per_level",
+    )  # fmt: skip
+    agent.current.freeze()
+    params = [[p.clone() for p in o.beta.parameters()] for o in agent.options]
+    calls = iter([100.0, 60.0, 100.0, 120.0])  # level 1: 100 -> 60 (undo); level 2: 100 -> 120 (keep)
+    seen = []
+    agent._mean_length = lambda seeds: (seen.append(list(seeds)), next(calls))[1]
+    out = agent.refit_earlier_betas()
+    assert set(out) == {"refit_beta_1", "check_1", "refit_beta_2", "check_2"}
+    assert out["check_1"] == {"episodes": 2, "length_before": 100.0, "length_after": 60.0, "kept": False}
+    assert out["check_2"] == {"episodes": 2, "length_before": 100.0, "length_after": 120.0, "kept": True}
+    assert len(seen) == 4 and seen[0] == seen[1] and seen[2] == seen[3]
+    same = [all(torch.equal(p, q) for p, q in zip(params[i], o.beta.parameters(), strict=True))
+            for i, o in enumerate(agent.options)]  # fmt: skip
+    assert same == [True, False, True]  # beta_1 put back, beta_{1..2} refit, beta_{1..3} untouched
+    together = _agent_with_frozen_options(
+        3, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True, refit_check_episodes=2
+    )
+    together.current.freeze()
+    params = [[p.clone() for p in o.beta.parameters()] for o in together.options]
+    calls = iter([100.0, 60.0])
+    together._mean_length = lambda seeds: next(calls)
+    assert together.refit_earlier_betas()["check"]["kept"] is False
+    assert all(torch.equal(p, q) for o, ps in zip(together.options, params, strict=True)
+               for p, q in zip(ps, o.beta.parameters(), strict=True))  # fmt: skip
+
+
 def test_rollout_from_given_seeds_is_one_episode_each_and_repeatable():
     agent = _agent_with_frozen_options(2)
     a = agent.rollout(0, seeds=[3, 4, 5])

@@ -99,6 +99,11 @@ class RunConfig:
     # With refit_earlier_betas: run options 1..k from this many held-out starts before and after that refit (the
     # same reset seeds), and undo the refit if the mean episode got shorter (0: always keep it)
     refit_check_episodes: int = 0
+    # What that check judges: "together" (the refit of all earlier betas, kept or undone as one) or "per_level"
+    # (beta_1 first, then beta_{1..2}, ...: each refit on fresh rollouts of the partition the kept ones left, and
+    # each kept or undone by its own paired check; a refit of one level that shortens the episodes no longer takes
+    # a good refit of another level down with it)
+    refit_check_scope: Literal["together", "per_level"] = "together"
     refit_first_beta: bool = False  # the corridor paper setting does not refit option 1's beta
     # An option (k > 1) that ends by option_max_steps without a single update (it never had learning_starts
     # transitions of its own) is discarded and the run ends with options 1..k-1: its networks are untrained
@@ -325,6 +330,7 @@ FIELD_RULES: dict[str, Rule] = {
     "option_idle_steps": _only(_int(0), *_SSOC),
     "option_end_checkpoints": _only(_BOOL, *_SSOC),
     "refit_check_episodes": _only(_int(0), *_SSOC),
+    "refit_check_scope": _only(_literal("refit_check_scope"), *_SSOC),
     "refit_first_beta": _only(_BOOL, *_SSOC),
     "bce_rollout_transitions": _only(_int(1), *_SSOC),
     "bce_steps": _only(_int(1), *_SSOC),
@@ -380,6 +386,7 @@ RESUMABLE_FIELDS: dict[str, str] = {
     "video_fps": "frame rate of the videos written",
     "discard_untrained_options": "SSOC: read only when an option ends without an update",
     "refit_check_episodes": "SSOC: read only when an option ends (the refit of the earlier betas)",
+    "refit_check_scope": "SSOC: read only when an option ends (what the refit check of the earlier betas judges)",
     "option_idle_steps": "SSOC: read at each step, ends an option after this many steps without an update",
     "option_end_checkpoints": "SSOC: whether a checkpoint copy is kept when an option ends; no effect on learning",
 }

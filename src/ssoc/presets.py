@@ -73,10 +73,13 @@ _EARLIER_BETAS: dict[str, Any] = {
 # option 2 (beta_1 fell below the threshold on option 1's own crashes); with the anchor it did not. On the rays
 # mazes it passed 12 of 14 seeds, but drove fewer mazes to the end than the recipe without it (8 seeds). Both corridor
 # versions use the paper's stop rule alone (alpha_min; no option step budget), an option with no update ended after
-# 200k steps of its phase.
+# 200k steps of its phase. Since the sixteenth session each earlier beta's refit is checked on its own
+# (refit_check_scope per_level): on pixel seed 1 the refit of beta_{1..2} after option 3 lengthened the episodes
+# and beta_1's shortened them, and the check of both together undid both (results.md, sixteenth session).
 _ANCHORED: dict[str, Any] = {
     **_EARLIER_BETAS,
     "earlier_beta_anchor": 1.0,
+    "refit_check_scope": "per_level",
     "steps": 3_000_000,
     "option_max_steps": 3_000_000,
     "option_idle_steps": 200_000,

@@ -965,19 +965,31 @@ class SSOCAgent:
         (:func:`segment_labels`): the states the later options bring it to. Held out: those labels on fresh
         rollouts of the k options, where beta_{1..i} is asked at execution.
 
-        ``levels`` (default: all, 1..k-1) refits only those nested betas, lowest first; the check
-        (``refit_check_episodes``) judges them together."""
-        cfg = self.cfg
+        ``levels`` (default: all, 1..k-1) refits only those nested betas, lowest first. The check
+        (``refit_check_episodes``) judges them together, or with ``refit_check_scope="per_level"`` each level on
+        its own, in turn: level i's refit is kept or undone before level i+1's rollouts are drawn."""
         todo = sorted(set(range(1, self.k) if levels is None else levels))
         if not all(1 <= level < self.k for level in todo):
             raise ValueError(f"levels must lie in 1..{self.k - 1} (the betas before option {self.k}), got {todo}")
+        if self.cfg.refit_check_scope == "per_level" and self.cfg.refit_check_episodes > 0:
+            out: dict[str, Any] = {}
+            for level in todo:
+                one = self._refit_levels([level])
+                out[f"refit_beta_{level}"] = one[f"refit_beta_{level}"]
+                out[f"check_{level}"] = one["check"]
+            return out
+        return self._refit_levels(todo)
+
+    def _refit_levels(self, todo: list[int]) -> dict[str, Any]:
+        """One refit of the nested betas ``todo`` (valid levels, lowest first) and, with
+        ``refit_check_episodes``, one paired check that keeps or undoes all of them."""
+        cfg = self.cfg
         n = cfg.bce_rollout_transitions
         check_seeds = [int(self.rng.integers(2**31 - 1)) for _ in range(cfg.refit_check_episodes)]
         if check_seeds:  # what the check compares with, and what it puts back
             before_len = self._mean_length(check_seeds)
-            saved = [
-                copy.deepcopy((o.beta.state_dict(), o.beta_target.state_dict())) for o in self.options[: self.k - 1]
-            ]
+            betas = [self.options[level - 1] for level in todo]
+            saved = [copy.deepcopy((o.beta.state_dict(), o.beta_target.state_dict())) for o in betas]
         shared = self.rollout(n)
         held_eps = self.rollout(max(n // 4, 50))
         out: dict[str, Any] = {}
@@ -1006,7 +1018,7 @@ class SSOCAgent:
             after_len = self._mean_length(check_seeds)
             kept = after_len >= before_len
             if not kept:
-                for o, (b, t) in zip(self.options[: self.k - 1], saved, strict=True):
+                for o, (b, t) in zip(betas, saved, strict=True):
                     o.beta.load_state_dict(b)
                     o.beta_target.load_state_dict(t)
             out["check"] = {"episodes": len(check_seeds), "length_before": before_len, "length_after": after_len,
