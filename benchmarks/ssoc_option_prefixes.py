@@ -344,12 +344,13 @@ def measure(args: argparse.Namespace) -> None:
             levels = None
             if args.refit_levels:
                 try:
-                    levels = sorted({int(v) for v in args.refit_levels.split(",")})
+                    levels = [int(v) for v in args.refit_levels.split(",")]
                 except ValueError:
                     raise SystemExit(f"--refit-levels {args.refit_levels}: integers, e.g. 1,2") from None
-                if not all(1 <= level < agent.k for level in levels):
-                    bad = f"--refit-levels {args.refit_levels}"
-                    raise SystemExit(f"{bad}: {run} refits betas 1..{agent.k - 1} (those before option {agent.k})")
+                try:
+                    levels = agent.earlier_beta_levels(levels)
+                except ValueError as e:
+                    raise SystemExit(f"--refit-levels {args.refit_levels}: {run}: {e}") from None
             refit = agent.refit_earlier_betas(levels)  # its own errors are not the user's input: left to surface
             sel += ", earlier betas refit" + (f" (levels {levels})" if levels else "")
         if args.oracle_levels:

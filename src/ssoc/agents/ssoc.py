@@ -968,9 +968,7 @@ class SSOCAgent:
         ``levels`` (default: all, 1..k-1) refits only those nested betas, lowest first. The check
         (``refit_check_episodes``) judges them together, or with ``refit_check_scope="per_level"`` each level on
         its own, in turn: level i's refit is kept or undone before level i+1's rollouts are drawn."""
-        todo = sorted(set(range(1, self.k) if levels is None else levels))
-        if not all(1 <= level < self.k for level in todo):
-            raise ValueError(f"levels must lie in 1..{self.k - 1} (the betas before option {self.k}), got {todo}")
+        todo = self.earlier_beta_levels(levels)
         if self.cfg.refit_check_scope == "per_level" and self.cfg.refit_check_episodes > 0:
             out: dict[str, Any] = {}
             for level in todo:
@@ -979,6 +977,13 @@ class SSOCAgent:
                 out[f"check_{level}"] = one["check"]
             return out
         return self._refit_levels(todo)
+
+    def earlier_beta_levels(self, levels: Iterable[int] | None = None) -> list[int]:
+        """``levels`` (default: all, 1..k-1) sorted and without repeats; ValueError for a level outside 1..k-1."""
+        todo = sorted(set(range(1, self.k) if levels is None else levels))
+        if not all(1 <= level < self.k for level in todo):
+            raise ValueError(f"levels must lie in 1..{self.k - 1} (the betas before option {self.k}), got {todo}")
+        return todo
 
     def _refit_levels(self, todo: list[int]) -> dict[str, Any]:
         """One refit of the nested betas ``todo`` (valid levels, lowest first) and, with
