@@ -71,3 +71,51 @@ def test_option_prefixes_with_jittered_starts_and_plain_paths(tmp_path):
     # an MLP encoder has no acting cache: both paths compute the same bits, and all four evaluations agree
     assert data["paths"]["max_abs_diff"] == {"features": 0.0, "action": 0.0, "beta": 0.0}
     assert len({tuple(r["lengths"]) for r in data["evaluations"]}) == 1 and len(data["evaluations"]) == 4
+
+
+def _prefix_file(path: Path, lengths_by_set: list[list[int]], successes: list[int], jitter: float) -> Path:
+    prefixes = []
+    for k, (lengths, wins) in enumerate(zip(lengths_by_set, successes, strict=True), start=1):
+        for actions in ("mean", "sampled"):
+            prefixes.append({"actions": actions, "options": k, "lengths": lengths,
+                             "length_mean": float(np.mean(lengths)),
+                             "success_rate": (wins if actions == "mean" else 0) / len(lengths)})  # fmt: skip
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps([{"run": "r", "start_heading_jitter_deg": jitter, "prefixes": prefixes}]))
+    return path
+
+
+def _sac_run(run: Path, steps: int, target: int, wins: int, wins_jitter: int, trainer_rates: list[float]) -> Path:
+    run.mkdir(parents=True)
+    (run / "config.json").write_text(json.dumps({"seed": 7, "config": {"steps": target}}))
+    (run / "summary.json").write_text(json.dumps({"steps": steps}))
+    for name, w, jit in (("eval-mean.json", wins, 0.0), ("eval-mean-jitter3.json", wins_jitter, 3.0)):
+        per = [{"length": 400 if i < w else 20, "success": i < w} for i in range(4)]
+        (run / name).write_text(json.dumps({"episodes": 4, "length_mean": float(np.mean([e["length"] for e in per])),
+                                            "per_episode": per, "start_heading_jitter_deg": jit}))  # fmt: skip
+    rows = ["step,tag,value"] + [f"{1000 * i},eval/success_rate,{r}" for i, r in enumerate(trainer_rates)]
+    (run / "scalars.csv").write_text("\n".join(rows) + "\n")
+    return run
+
+
+def test_equal_steps_table_counts_seeds_reaching_the_end(tmp_path):
+    """Hand-made files: SSOC's full set reaches the end from 2/4 fixed and 1/4 jittered starts, SAC from 1/4 and 3/4.
+    With the default rule (at least half the starts) SSOC counts by fixed starts only, SAC by jittered only."""
+    script = ROOT / "benchmarks" / "equal_steps_table.py"
+    fixed = _prefix_file(tmp_path / "s" / "fixed.json", [[10, 12, 9, 11], [400, 20, 400, 30]], [0, 2], 0.0)
+    (tmp_path / "s" / "summary.json").write_text(json.dumps({"steps": 5000}))
+    jit = _prefix_file(tmp_path / "s" / "jit.json", [[10, 12, 9, 11], [400, 20, 25, 30]], [0, 1], 3.0)
+    sac = _sac_run(tmp_path / "sac", 5000, 5000, 1, 3, [0.0, 1.0, 0.4, 1.0])
+    res = subprocess.run([sys.executable, str(script), "--row", str(fixed), str(jit), str(sac)],
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "| 7 | 5000 / 5000 | 2 | 212.5 (2/4) | 118.8 (1/4) | 115.0 (1/4) | 305.0 (3/4) | 2 of 4 |" in res.stdout
+    assert "fixed starts: SSOC 1, SAC 0" in res.stdout and "jittered starts: SSOC 0, SAC 1" in res.stdout
+    assert "not met" in res.stdout
+    short = _sac_run(tmp_path / "short", 4000, 5000, 1, 3, [0.0])
+    bad = subprocess.run([sys.executable, str(script), "--row", str(fixed), str(jit), str(short)],
+                         capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert bad.returncode != 0 and "has not reached its 5000 steps" in bad.stderr
+    swapped = subprocess.run([sys.executable, str(script), "--row", str(jit), str(fixed), str(sac)],
+                             capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert swapped.returncode != 0 and "expected fixed starts" in swapped.stderr
