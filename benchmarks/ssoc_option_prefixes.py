@@ -20,6 +20,11 @@ For every trained SSOC run given:
   a *hand-over* (from an earlier option), or *stay*. A new option that learned to steer into the false negatives
   of the earlier classifiers (states they wrongly call safe) shows as hand-backs into states that fail.
 
+* **delegation** (``--delegation-episodes N``, same environments): at every step on which option j >= 2 acts, was
+  it needed (do options 1..j-1 fail in truth from (s, a_{j-1})?) and do options 1..j fail from (s, a_j)? The
+  precision of beta_{1..j-1} where it hands control up, on the states execution visits, and what a needless
+  hand-up costs. Under ``--selection oracle`` (deterministic actions) every hand-up is needed.
+
 ``--selection`` evaluates under another selection rule than the run's: ``bottom_up`` (the default since
 2026-12-16), ``top_down`` (the rule before), or ``oracle`` (the oracle in place of every beta~).
 ``--refit-earlier-betas``: before measuring, refit the run's beta_{1..i}, i < k, by
@@ -34,7 +39,8 @@ them; jittered starts give distinct episodes. ``--plain-paths``: the encoders' p
 the same values up to float rounding), to show how much a number depends on such rounding.
 
     .venv/bin/python benchmarks/ssoc_option_prefixes.py runs/rays/ssoc/seed0 [more runs or folders of seed<N>]
-        [--episodes 20] [--beta-states 2000] [--switch-episodes 10] [--selection config|bottom_up|top_down|oracle]
+        [--episodes 20] [--beta-states 2000] [--switch-episodes 10]
+        [--delegation-episodes 20] [--selection config|bottom_up|top_down|oracle]
         [--oracle-levels 1,2] [--refit-earlier-betas [--refit-levels 2]] [--start-jitter 3] [--plain-paths]
         [--json out.json]
 """
@@ -240,6 +246,47 @@ def switch_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[di
     ]
 
 
+def delegation_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[dict[str, Any]]:
+    """At every step on which option j >= 2 acts (N held-out starts): was it needed, i.e. do options 1..j-1 fail
+    in truth from (s, a_{j-1}), a_{j-1} option j-1's action by the run's rule, and do options 1..j fail from
+    (s, a_j)? The four counts per j: whether the nested beta_{1..j-1} handed up only where it had to, and what an
+    unneeded hand-up cost."""
+    options = list(agent.options)
+    counts: dict[int, np.ndarray] = {}  # j (0-based) -> [[needed?][options 1..j+1 fail?]]
+    with _oracle_session(agent, cfg, selection) as (c, oracle, env):
+        for ep in range(episodes):
+            obs, _ = env.reset(seed=HELDOUT_SEED + 600_000 + ep)
+            agent.begin_episode(training=False)
+            done = False
+            while not done:
+                action = agent.act(obs, explore=False)
+                j = agent.act_info()["option"]
+                if j >= 1:
+                    lower = options[j - 1].learner.act(obs, deterministic=c.eval_deterministic)
+                    agent.options = options[:j]
+                    needed = oracle.value(agent, env, j, lower) > c.beta_threshold
+                    agent.options = options[: j + 1]
+                    fails = oracle.value(agent, env, j + 1, action) > c.beta_threshold
+                    agent.options = options
+                    counts.setdefault(j, np.zeros((2, 2), dtype=int))[int(needed), int(fails)] += 1
+                obs, _, terminated, truncated, _ = env.step(action)
+                done = terminated or truncated
+    rows = []
+    for j, m in sorted(counts.items()):
+        rows.append(
+            {
+                "to_option": j + 1,
+                "steps": int(m.sum()),
+                "episodes": episodes,
+                "needed": int(m[1].sum()),
+                "needed_fraction": float(m[1].sum() / m.sum()),
+                "needed_then_fail": int(m[1, 1]),
+                "unneeded_then_fail": int(m[0, 1]),
+            }
+        )
+    return rows
+
+
 def _print_table(header: str, rule: str, rows: Iterable[str]) -> None:
     """A markdown table, each row flushed as it is computed (the rows are lazy: evaluations can be slow)."""
     print(header)
@@ -261,6 +308,12 @@ def main() -> None:
     ap.add_argument("--beta-states", type=int, default=0, help="held-out states for the oracle comparison (0: skip)")
     ap.add_argument(
         "--switch-episodes", type=int, default=0, help="held-out episodes for the oracle at switches (0: skip)"
+    )
+    ap.add_argument(
+        "--delegation-episodes",
+        type=int,
+        default=0,
+        help="held-out episodes for the oracle at every step of options 2+: was the hand-up needed (0: skip)",
     )
     ap.add_argument(
         "--beta-rollout-options",
@@ -401,6 +454,18 @@ def measure(args: argparse.Namespace) -> None:
                     f"| {r['to_option']} | {r['how']} | {r['steps']} | {r['oracle_fail_fraction']:.3f} | "
                     f"{r['failures_ending_under_option']} |"
                     for r in entry["switches"]
+                ),
+            )
+        if args.delegation_episodes:
+            entry["delegation"] = delegation_truth(agent, cfg, args.delegation_episodes, args.selection)
+            _print_table(
+                "| option j acts | steps | needed (options 1..j-1 fail in truth) | needed, then 1..j fail | "
+                "unneeded, then 1..j fail |",
+                "|---:|---:|---:|---:|---:|",
+                (
+                    f"| {r['to_option']} | {r['steps']} | {r['needed']} ({r['needed_fraction']:.3f}) | "
+                    f"{r['needed_then_fail']} | {r['unneeded_then_fail']} |"
+                    for r in entry["delegation"]
                 ),
             )
         out.append(entry)

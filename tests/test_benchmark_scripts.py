@@ -119,3 +119,33 @@ def test_equal_steps_table_counts_seeds_reaching_the_end(tmp_path):
     swapped = subprocess.run([sys.executable, str(script), "--row", str(jit), str(fixed), str(sac)],
                              capture_output=True, text=True, timeout=60)  # fmt: skip
     assert swapped.returncode != 0 and "expected fixed starts" in swapped.stderr
+
+
+def test_delegation_under_oracle_selection_is_always_needed(tmp_path):
+    """``--delegation-episodes``: with the oracle selecting (deterministic actions), option 2 acts only where
+    options 1..1 fail in truth from option 1's action, so every hand-up it counts is needed; the learned betas
+    give the same table's counts without that guarantee, and the counts partition the steps."""
+    cfg = tiny_config(algo="ssoc", max_options=2, steps=400, option_max_steps=150, learning_starts=30,
+                      bce_rollout_transitions=60, bce_steps=5, t_min=1)  # fmt: skip
+    t = Trainer(cfg, tmp_path / "run", progress=False)
+    t.train()
+    t.close()
+    script = ROOT / "benchmarks" / "ssoc_option_prefixes.py"
+    for selection in ("oracle", "config"):
+        out = tmp_path / f"{selection}.json"
+        res = subprocess.run(
+            [sys.executable, str(script), str(tmp_path / "run"), "--episodes", "1", "--actions", "mean",
+             "--selection", selection, "--delegation-episodes", "3", "--json", str(out)],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+        assert res.returncode == 0, res.stderr
+        (entry,) = json.loads(out.read_text())
+        rows = entry["delegation"]
+        assert [r["to_option"] for r in rows] in ([], [2])
+        for r in rows:
+            assert 0 <= r["needed_then_fail"] <= r["needed"] <= r["steps"]
+            assert 0 <= r["unneeded_then_fail"] <= r["steps"] - r["needed"]
+            assert abs(r["needed_fraction"] - r["needed"] / r["steps"]) < 1e-12
+        if selection == "oracle":
+            assert rows, "option 2 never acted on Drift: the test needs a run whose option 1 fails"
+            assert rows[0]["needed"] == rows[0]["steps"]
