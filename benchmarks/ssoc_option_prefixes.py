@@ -51,6 +51,7 @@ import argparse
 import contextlib
 import dataclasses
 import json
+import math
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -253,26 +254,31 @@ def delegation_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> lis
     unneeded hand-up cost."""
     options = list(agent.options)
     counts: dict[int, np.ndarray] = {}  # j (0-based) -> [[needed?][options 1..j+1 fail?]]
+    at_handup: dict[int, list[float]] = {}  # j -> oracle value of options 1..j at each step control came up to j
     with _oracle_session(agent, cfg, selection) as (c, oracle, env):
         for ep in range(episodes):
             obs, _ = env.reset(seed=HELDOUT_SEED + 600_000 + ep)
             agent.begin_episode(training=False)
-            done = False
+            prev, done = None, False
             while not done:
                 action = agent.act(obs, explore=False)
                 j = agent.act_info()["option"]
                 if j >= 1:
                     lower = options[j - 1].learner.act(obs, deterministic=c.eval_deterministic)
                     agent.options = options[:j]
-                    needed = oracle.value(agent, env, j, lower) > c.beta_threshold
+                    v_lower = oracle.value(agent, env, j, lower)
                     agent.options = options[: j + 1]
                     fails = oracle.value(agent, env, j + 1, action) > c.beta_threshold
                     agent.options = options
-                    counts.setdefault(j, np.zeros((2, 2), dtype=int))[int(needed), int(fails)] += 1
+                    counts.setdefault(j, np.zeros((2, 2), dtype=int))[int(v_lower > c.beta_threshold), int(fails)] += 1
+                    if prev is None or prev < j:
+                        at_handup.setdefault(j, []).append(v_lower)
                 obs, _, terminated, truncated, _ = env.step(action)
                 done = terminated or truncated
+                prev = j
     rows = []
     for j, m in sorted(counts.items()):
+        values = at_handup.get(j, [])
         rows.append(
             {
                 "to_option": j + 1,
@@ -282,9 +288,25 @@ def delegation_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> lis
                 "needed_fraction": float(m[1].sum() / m.sum()),
                 "needed_then_fail": int(m[1, 1]),
                 "unneeded_then_fail": int(m[0, 1]),
+                # deterministic actions: value = gamma_beta^d, d the steps until options 1..j-1 fail (value 0, d None:
+                # no failure within the oracle's horizon); oracle selection hands up once d is within the threshold's
+                "handup_oracle_values": values,
+                "handup_steps_to_failure": [
+                    int(round(math.log(v) / math.log(c.gamma_beta))) if v > 0 else None for v in values
+                ]
+                if c.eval_deterministic
+                else None,
             }
         )
     return rows
+
+
+def _handup_cell(steps: list[int | None] | None) -> str:
+    if steps is None:
+        return "- (sampled actions)"
+    known = [d for d in steps if d is not None]
+    med = f"{float(np.median(known)):.1f}" if known else "-"
+    return f"{med}; {len(steps) - len(known)} with no failure in the horizon"
 
 
 def _print_table(header: str, rule: str, rows: Iterable[str]) -> None:
@@ -460,11 +482,12 @@ def measure(args: argparse.Namespace) -> None:
             entry["delegation"] = delegation_truth(agent, cfg, args.delegation_episodes, args.selection)
             _print_table(
                 "| option j acts | steps | needed (options 1..j-1 fail in truth) | needed, then 1..j fail | "
-                "unneeded, then 1..j fail |",
-                "|---:|---:|---:|---:|---:|",
+                "unneeded, then 1..j fail | hand-ups | steps to failure of 1..j-1 at hand-ups (median; none) |",
+                "|---:|---:|---:|---:|---:|---:|---|",
                 (
                     f"| {r['to_option']} | {r['steps']} | {r['needed']} ({r['needed_fraction']:.3f}) | "
-                    f"{r['needed_then_fail']} | {r['unneeded_then_fail']} |"
+                    f"{r['needed_then_fail']} | {r['unneeded_then_fail']} | {len(r['handup_oracle_values'])} | "
+                    f"{_handup_cell(r['handup_steps_to_failure'])} |"
                     for r in entry["delegation"]
                 ),
             )

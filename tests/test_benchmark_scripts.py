@@ -146,6 +146,10 @@ def test_delegation_under_oracle_selection_is_always_needed(tmp_path):
             assert 0 <= r["needed_then_fail"] <= r["needed"] <= r["steps"]
             assert 0 <= r["unneeded_then_fail"] <= r["steps"] - r["needed"]
             assert abs(r["needed_fraction"] - r["needed"] / r["steps"]) < 1e-12
+            assert 1 <= len(r["handup_oracle_values"]) <= r["steps"]
+            for v, d in zip(r["handup_oracle_values"], r["handup_steps_to_failure"], strict=True):
+                assert (d is None) == (v == 0) and (d is None or abs(0.95**d - v) < 1e-9)  # gamma_beta 0.95
         if selection == "oracle":
             assert rows, "option 2 never acted on Drift: the test needs a run whose option 1 fails"
             assert rows[0]["needed"] == rows[0]["steps"]
+            assert all(v > 0.5 for v in rows[0]["handup_oracle_values"])
