@@ -211,6 +211,15 @@ def beta_quality(agent: Any, cfg: Any, n_states: int, selection: str, rollout_op
     return rows
 
 
+def _prefix_value(agent: Any, oracle: TerminationOracle, env: Any, options: list, n: int, action: Any) -> float:
+    """oracle_{1..n}(s, action) for the state ``env`` is in: the agent's first n options, then all of them back."""
+    agent.options = options[:n]
+    try:
+        return oracle.value(agent, env, n, action)
+    finally:
+        agent.options = options
+
+
 def switch_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[dict[str, Any]]:
     """Oracle failure fraction of the acting option set at hand-backs, hand-overs and other steps."""
     options = list(agent.options)
@@ -225,9 +234,7 @@ def switch_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[di
                 action = agent.act(obs, explore=False)
                 j = agent.act_info()["option"]
                 kind = "stay" if prev is None or j == prev else ("hand-back" if j < prev else "hand-over")
-                agent.options = options[: j + 1]  # the oracle of options 1..j+1 (0-based j)
-                fails = oracle.value(agent, env, j + 1, action) > cfg.beta_threshold
-                agent.options = options
+                fails = _prefix_value(agent, oracle, env, options, j + 1, action) > cfg.beta_threshold  # 0-based j
                 truth.setdefault((kind, j), []).append(fails)
                 obs, _, terminated, truncated, info = env.step(action)
                 done = terminated or truncated
@@ -265,11 +272,8 @@ def delegation_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> lis
                 j = agent.act_info()["option"]
                 if j >= 1:
                     lower = options[j - 1].learner.act(obs, deterministic=c.eval_deterministic)
-                    agent.options = options[:j]
-                    v_lower = oracle.value(agent, env, j, lower)
-                    agent.options = options[: j + 1]
-                    fails = oracle.value(agent, env, j + 1, action) > c.beta_threshold
-                    agent.options = options
+                    v_lower = _prefix_value(agent, oracle, env, options, j, lower)
+                    fails = _prefix_value(agent, oracle, env, options, j + 1, action) > c.beta_threshold
                     counts.setdefault(j, np.zeros((2, 2), dtype=int))[int(v_lower > c.beta_threshold), int(fails)] += 1
                     if prev is None or prev < j:
                         at_handup.setdefault(j, []).append(v_lower)
