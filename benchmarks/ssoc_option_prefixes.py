@@ -220,27 +220,39 @@ def _prefix_value(agent: Any, oracle: TerminationOracle, env: Any, options: list
         agent.options = options
 
 
+def _heldout_steps(
+    agent: Any, env: Any, episodes: int, seed_base: int, failed_under: list[int] | None = None
+) -> Iterator[tuple[Any, Any, int, int | None]]:
+    """(obs, action, j, prev) before every step of ``episodes`` held-out episodes from seeds ``seed_base + ep``:
+    the agent's action by the run's rule, the 0-based option j that chose it and the one that acted before (None at
+    an episode's first step). While the caller holds a tuple, ``env`` is in the state the action is taken from, so
+    the oracle can be asked about it. ``failed_under`` gets the acting option of every episode that ends in failure."""
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed_base + ep)
+        agent.begin_episode(training=False)
+        prev, done = None, False
+        while not done:
+            action = agent.act(obs, explore=False)
+            j = agent.act_info()["option"]
+            yield obs, action, j, prev
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+            prev = j
+        if failed_under is not None and terminated and not info.get("success", False):
+            failed_under.append(prev)
+
+
 def switch_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[dict[str, Any]]:
     """Oracle failure fraction of the acting option set at hand-backs, hand-overs and other steps."""
     options = list(agent.options)
     truth: dict[tuple[str, int], list[bool]] = {}
-    ends = np.zeros(len(options), dtype=int)  # failures, by the option acting at the end
+    failed_under: list[int] = []  # the option acting at the end of each failed episode
     with _oracle_session(agent, cfg, selection) as (_, oracle, env):
-        for ep in range(episodes):
-            obs, _ = env.reset(seed=HELDOUT_SEED + 500_000 + ep)
-            agent.begin_episode(training=False)
-            prev, done = None, False
-            while not done:
-                action = agent.act(obs, explore=False)
-                j = agent.act_info()["option"]
-                kind = "stay" if prev is None or j == prev else ("hand-back" if j < prev else "hand-over")
-                fails = _prefix_value(agent, oracle, env, options, j + 1, action) > cfg.beta_threshold  # 0-based j
-                truth.setdefault((kind, j), []).append(fails)
-                obs, _, terminated, truncated, info = env.step(action)
-                done = terminated or truncated
-                prev = j
-            if terminated and not info.get("success", False):
-                ends[prev] += 1
+        for _obs, action, j, prev in _heldout_steps(agent, env, episodes, HELDOUT_SEED + 500_000, failed_under):
+            kind = "stay" if prev is None or j == prev else ("hand-back" if j < prev else "hand-over")
+            fails = _prefix_value(agent, oracle, env, options, j + 1, action) > cfg.beta_threshold  # 0-based j
+            truth.setdefault((kind, j), []).append(fails)
+    ends = np.bincount(np.array(failed_under, dtype=int), minlength=len(options))
     return [
         {
             "to_option": j + 1,
@@ -263,23 +275,15 @@ def delegation_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> lis
     counts: dict[int, np.ndarray] = {}  # j (0-based) -> [[needed?][options 1..j+1 fail?]]
     at_handup: dict[int, list[float]] = {}  # j -> oracle value of options 1..j at each step control came up to j
     with _oracle_session(agent, cfg, selection) as (c, oracle, env):
-        for ep in range(episodes):
-            obs, _ = env.reset(seed=HELDOUT_SEED + 600_000 + ep)
-            agent.begin_episode(training=False)
-            prev, done = None, False
-            while not done:
-                action = agent.act(obs, explore=False)
-                j = agent.act_info()["option"]
-                if j >= 1:
-                    lower = options[j - 1].learner.act(obs, deterministic=c.eval_deterministic)
-                    v_lower = _prefix_value(agent, oracle, env, options, j, lower)
-                    fails = _prefix_value(agent, oracle, env, options, j + 1, action) > c.beta_threshold
-                    counts.setdefault(j, np.zeros((2, 2), dtype=int))[int(v_lower > c.beta_threshold), int(fails)] += 1
-                    if prev is None or prev < j:
-                        at_handup.setdefault(j, []).append(v_lower)
-                obs, _, terminated, truncated, _ = env.step(action)
-                done = terminated or truncated
-                prev = j
+        for obs, action, j, prev in _heldout_steps(agent, env, episodes, HELDOUT_SEED + 600_000):
+            if j < 1:
+                continue
+            lower = options[j - 1].learner.act(obs, deterministic=c.eval_deterministic)
+            v_lower = _prefix_value(agent, oracle, env, options, j, lower)
+            fails = _prefix_value(agent, oracle, env, options, j + 1, action) > c.beta_threshold
+            counts.setdefault(j, np.zeros((2, 2), dtype=int))[int(v_lower > c.beta_threshold), int(fails)] += 1
+            if prev is None or prev < j:
+                at_handup.setdefault(j, []).append(v_lower)
     rows = []
     for j, m in sorted(counts.items()):
         values = at_handup.get(j, [])

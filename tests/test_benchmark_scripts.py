@@ -135,7 +135,7 @@ def test_delegation_under_oracle_selection_is_always_needed(tmp_path):
         out = tmp_path / f"{selection}.json"
         res = subprocess.run(
             [sys.executable, str(script), str(tmp_path / "run"), "--episodes", "1", "--actions", "mean",
-             "--selection", selection, "--delegation-episodes", "3", "--json", str(out)],
+             "--selection", selection, "--delegation-episodes", "3", "--switch-episodes", "3", "--json", str(out)],
             capture_output=True, text=True, timeout=300,
         )  # fmt: skip
         assert res.returncode == 0, res.stderr
@@ -153,3 +153,17 @@ def test_delegation_under_oracle_selection_is_always_needed(tmp_path):
             assert rows, "option 2 never acted on Drift: the test needs a run whose option 1 fails"
             assert rows[0]["needed"] == rows[0]["steps"]
             assert all(v > 0.5 for v in rows[0]["handup_oracle_values"])
+        # the switch table (3 episodes, 2 options): control only comes up to option 2 and back to option 1; in each
+        # episode the hand-overs and hand-backs alternate, so their counts differ by at most one per episode; and at
+        # most one failure per episode is counted (under the option acting at the end)
+        switches = entry["switches"]
+        by = {(r["to_option"], r["how"]): r for r in switches}
+        assert set(by) <= {(1, "stay"), (1, "hand-back"), (2, "stay"), (2, "hand-over")}
+        ups, downs = (by[key]["steps"] if key in by else 0 for key in ((2, "hand-over"), (1, "hand-back")))
+        assert abs(ups - downs) <= 3 and all(0.0 <= r["oracle_fail_fraction"] <= 1.0 for r in switches)
+        ends = {r["to_option"]: r["failures_ending_under_option"] for r in switches}
+        assert sum(ends.values()) <= 3 and all(r["episodes"] == 3 for r in switches)
+        if selection == "oracle":
+            # option 1 acts only where the oracle says options 1..1 survive from its (deterministic) action
+            assert all(r["oracle_fail_fraction"] == 0.0 for r in switches if r["to_option"] == 1)
+            assert sum(r["steps"] for r in switches if r["to_option"] == 2) > 0
