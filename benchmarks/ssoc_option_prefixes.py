@@ -212,12 +212,14 @@ def beta_quality(agent: Any, cfg: Any, n_states: int, selection: str, rollout_op
 
 
 def _prefix_value(agent: Any, oracle: TerminationOracle, env: Any, options: list, n: int, action: Any) -> float:
-    """oracle_{1..n}(s, action) for the state ``env`` is in: the agent's first n options, then all of them back."""
+    """oracle_{1..n}(s, action) for the state ``env`` is in, by the first n of ``options``; the agent's option list
+    is as it was afterwards."""
+    saved = agent.options
     agent.options = options[:n]
     try:
         return oracle.value(agent, env, n, action)
     finally:
-        agent.options = options
+        agent.options = saved
 
 
 def _heldout_steps(
@@ -309,6 +311,48 @@ def delegation_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> lis
     return rows
 
 
+COVERAGE_BINS = ((0, 5), (6, 13), (14, 30), (31, None))  # steps until option 1 fails; None: none within the horizon
+
+
+def coverage_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[dict[str, Any]]:
+    """Option 2's coverage along option 1's own path: option 1 alone drives N held-out episodes, and at every state
+    s the oracle is asked whether option 1 fails from (s, a_1) and whether options 1..2 fail if option 2 takes s,
+    from (s, a_2) (the continuation selects by the run's rule). Binned by d, the steps until option 1 fails
+    (deterministic actions: the oracle's value is gamma_beta^d), it says from how early option 2 can be handed
+    control and still drive on; a hand-up by beta_1 at any d is survivable only where this is high."""
+    if agent.k < 2:
+        return []
+    if not cfg.eval_deterministic:
+        raise SystemExit("--coverage-episodes needs the policy mean (eval_deterministic): d is read off the value")
+    options = list(agent.options)
+    survive: dict[Any, list[bool]] = {}
+    with _oracle_session(agent, cfg, selection) as (c, oracle, env):
+        agent.options = options[:1]  # option 1 alone drives; the session gives all of them back
+        for obs, action, _j, _prev in _heldout_steps(agent, env, episodes, HELDOUT_SEED + 700_000):
+            v1 = _prefix_value(agent, oracle, env, options, 1, action)
+            a2 = options[1].learner.act(obs, deterministic=True)
+            ok = _prefix_value(agent, oracle, env, options, 2, a2) <= c.beta_threshold
+            if v1 > 0:
+                d = int(round(math.log(v1) / math.log(c.gamma_beta)))
+                key: Any = next(f"{lo}-{hi}" if hi else f">={lo}" for lo, hi in COVERAGE_BINS if d <= (hi or d))
+            else:
+                key = "none within the horizon"
+            survive.setdefault(key, []).append(ok)
+            survive.setdefault("needed" if v1 > c.beta_threshold else "not needed", []).append(ok)
+    order = [f"{lo}-{hi}" if hi else f">={lo}" for lo, hi in COVERAGE_BINS]
+    order += ["none within the horizon", "needed", "not needed"]
+    return [
+        {
+            "steps_to_option1_failure": key,
+            "states": len(survive[key]),
+            "options12_survive_fraction": float(np.mean(survive[key])),
+            "episodes": episodes,
+        }
+        for key in order
+        if key in survive
+    ]
+
+
 def _handup_cell(steps: list[int | None] | None) -> str:
     if steps is None:
         return "- (sampled actions)"
@@ -344,6 +388,13 @@ def main() -> None:
         type=int,
         default=0,
         help="held-out episodes for the oracle at every step of options 2+: was the hand-up needed (0: skip)",
+    )
+    ap.add_argument(
+        "--coverage-episodes",
+        type=int,
+        default=0,
+        help="held-out episodes of option 1 alone: at each state, would options 1..2 drive on if option 2 took it "
+        "(0: skip)",
     )
     ap.add_argument(
         "--beta-rollout-options",
@@ -497,6 +548,16 @@ def measure(args: argparse.Namespace) -> None:
                     f"{r['needed_then_fail']} | {r['unneeded_then_fail']} | {len(r['handup_oracle_values'])} | "
                     f"{_handup_cell(r['handup_steps_to_failure'])} |"
                     for r in entry["delegation"]
+                ),
+            )
+        if args.coverage_episodes:
+            entry["coverage"] = coverage_truth(agent, cfg, args.coverage_episodes, args.selection)
+            _print_table(
+                "| option 1 fails in d steps | states on option 1's path | options 1..2 go on if option 2 takes it |",
+                "|---|---:|---:|",
+                (
+                    f"| {r['steps_to_option1_failure']} | {r['states']} | {r['options12_survive_fraction']:.3f} |"
+                    for r in entry["coverage"]
                 ),
             )
         out.append(entry)

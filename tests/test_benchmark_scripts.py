@@ -135,7 +135,8 @@ def test_delegation_under_oracle_selection_is_always_needed(tmp_path):
         out = tmp_path / f"{selection}.json"
         res = subprocess.run(
             [sys.executable, str(script), str(tmp_path / "run"), "--episodes", "1", "--actions", "mean",
-             "--selection", selection, "--delegation-episodes", "3", "--switch-episodes", "3", "--json", str(out)],
+             "--selection", selection, "--delegation-episodes", "3", "--switch-episodes", "3",
+             "--coverage-episodes", "2", "--json", str(out)],
             capture_output=True, text=True, timeout=300,
         )  # fmt: skip
         assert res.returncode == 0, res.stderr
@@ -167,3 +168,16 @@ def test_delegation_under_oracle_selection_is_always_needed(tmp_path):
             # option 1 acts only where the oracle says options 1..1 survive from its (deterministic) action
             assert all(r["oracle_fail_fraction"] == 0.0 for r in switches if r["to_option"] == 1)
             assert sum(r["steps"] for r in switches if r["to_option"] == 2) > 0
+        # the coverage table: the d-bins and the needed / not-needed rows count the same states of option 1's path,
+        # and at gamma_beta 0.95 and threshold 0.5 "needed" is exactly d <= 13 (0.95^13 = 0.513, 0.95^14 = 0.488)
+        cov = {r["steps_to_option1_failure"]: r for r in entry["coverage"]}
+        bins = [cov[key] for key in ("0-5", "6-13", "14-30", ">=31", "none within the horizon") if key in cov]
+        halves = [cov[key] for key in ("needed", "not needed") if key in cov]
+        assert sum(r["states"] for r in bins) == sum(r["states"] for r in halves) > 0
+
+        def survivors(rows):
+            return sum(round(r["states"] * r["options12_survive_fraction"]) for r in rows)
+
+        near = [cov[key] for key in ("0-5", "6-13") if key in cov]
+        assert sum(r["states"] for r in near) == (cov["needed"]["states"] if "needed" in cov else 0)
+        assert survivors(near) == (survivors([cov["needed"]]) if "needed" in cov else 0)
