@@ -314,18 +314,22 @@ def delegation_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> lis
 COVERAGE_BINS = ((0, 5), (6, 13), (14, 30), (31, None))  # steps until option 1 fails; None: none within the horizon
 
 
-def coverage_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[dict[str, Any]]:
+def coverage_truth(
+    agent: Any, cfg: Any, episodes: int, selection: str
+) -> tuple[list[dict[str, Any]], list[dict[str, int]]]:
     """Option 2's coverage along option 1's own path: option 1 alone drives N held-out episodes, and at every state
     s the oracle is asked whether option 1 fails from (s, a_1) and whether options 1..2 fail if option 2 takes s,
     from (s, a_2) (the continuation selects by the run's rule). Binned by d, the steps until option 1 fails
     (deterministic actions: the oracle's value is gamma_beta^d), it says from how early option 2 can be handed
-    control and still drive on; a hand-up by beta_1 at any d is survivable only where this is high."""
+    control and still drive on; a hand-up by beta_1 at any d is survivable only where this is high. Returns the
+    rows by bins of d (and needed / not needed at the run's threshold) and the counts at every single d."""
     if agent.k < 2:
-        return []
+        return [], []
     if not cfg.eval_deterministic:
         raise SystemExit("--coverage-episodes needs the policy mean (eval_deterministic): d is read off the value")
     options = list(agent.options)
     survive: dict[Any, list[bool]] = {}
+    by_d: dict[int, list[bool]] = {}
     with _oracle_session(agent, cfg, selection) as (c, oracle, env):
         agent.options = options[:1]  # option 1 alone drives; the session gives all of them back
         for obs, action, _j, _prev in _heldout_steps(agent, env, episodes, HELDOUT_SEED + 700_000):
@@ -334,6 +338,7 @@ def coverage_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[
             ok = _prefix_value(agent, oracle, env, options, 2, a2) <= c.beta_threshold
             if v1 > 0:
                 d = int(round(math.log(v1) / math.log(c.gamma_beta)))
+                by_d.setdefault(d, []).append(ok)
                 key: Any = next(f"{lo}-{hi}" if hi else f">={lo}" for lo, hi in COVERAGE_BINS if d <= (hi or d))
             else:
                 key = "none within the horizon"
@@ -341,7 +346,7 @@ def coverage_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[
             survive.setdefault("needed" if v1 > c.beta_threshold else "not needed", []).append(ok)
     order = [f"{lo}-{hi}" if hi else f">={lo}" for lo, hi in COVERAGE_BINS]
     order += ["none within the horizon", "needed", "not needed"]
-    return [
+    bins = [
         {
             "steps_to_option1_failure": key,
             "states": len(survive[key]),
@@ -351,6 +356,8 @@ def coverage_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> list[
         for key in order
         if key in survive
     ]
+    per_d = [{"d": d, "states": len(v), "options12_survive": int(sum(v))} for d, v in sorted(by_d.items())]
+    return bins, per_d
 
 
 def _handup_cell(steps: list[int | None] | None) -> str:
@@ -551,7 +558,9 @@ def measure(args: argparse.Namespace) -> None:
                 ),
             )
         if args.coverage_episodes:
-            entry["coverage"] = coverage_truth(agent, cfg, args.coverage_episodes, args.selection)
+            entry["coverage"], entry["coverage_by_d"] = coverage_truth(
+                agent, cfg, args.coverage_episodes, args.selection
+            )
             _print_table(
                 "| option 1 fails in d steps | states on option 1's path | options 1..2 go on if option 2 takes it |",
                 "|---|---:|---:|",

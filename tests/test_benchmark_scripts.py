@@ -181,3 +181,9 @@ def test_delegation_under_oracle_selection_is_always_needed(tmp_path):
         near = [cov[key] for key in ("0-5", "6-13") if key in cov]
         assert sum(r["states"] for r in near) == (cov["needed"]["states"] if "needed" in cov else 0)
         assert survivors(near) == (survivors([cov["needed"]]) if "needed" in cov else 0)
+        # the per-d counts add up to the bins they fall in
+        per_d = entry["coverage_by_d"]
+        assert sum(r["states"] for r in per_d if r["d"] <= 13) == sum(r["states"] for r in near)
+        assert sum(r["options12_survive"] for r in per_d if r["d"] <= 13) == survivors(near)
+        if "14-30" in cov:
+            assert sum(r["states"] for r in per_d if 14 <= r["d"] <= 30) == cov["14-30"]["states"]
