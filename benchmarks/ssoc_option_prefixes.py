@@ -25,6 +25,12 @@ For every trained SSOC run given:
   precision of beta_{1..j-1} where it hands control up, on the states execution visits, and what a needless
   hand-up costs. Under ``--selection oracle`` (deterministic actions) every hand-up is needed.
 
+* **coverage** (``--coverage-episodes N``, same environments, the policy mean): option 1 alone drives N held-out
+  starts; at every state s of its path, would options 1..2 go on if option 2 took s (the oracle from (s, a_2),
+  the continuation selecting by the run's rule)? Binned by d, the steps until option 1 fails from s: how early
+  option 2 must be handed control for it to save the episode, and how many of option 1's safe states are traps
+  for it (where a false alarm of beta_1 loses the episode). The counts at every d go to the JSON.
+
 ``--selection`` evaluates under another selection rule than the run's: ``bottom_up`` (the default since
 2026-12-16), ``top_down`` (the rule before), or ``oracle`` (the oracle in place of every beta~).
 ``--refit-earlier-betas``: before measuring, refit the run's beta_{1..i}, i < k, by
@@ -40,7 +46,7 @@ the same values up to float rounding), to show how much a number depends on such
 
     .venv/bin/python benchmarks/ssoc_option_prefixes.py runs/rays/ssoc/seed0 [more runs or folders of seed<N>]
         [--episodes 20] [--beta-states 2000] [--switch-episodes 10]
-        [--delegation-episodes 20] [--selection config|bottom_up|top_down|oracle]
+        [--delegation-episodes 20] [--coverage-episodes 10] [--selection config|bottom_up|top_down|oracle]
         [--oracle-levels 1,2] [--refit-earlier-betas [--refit-levels 2]] [--start-jitter 3] [--plain-paths]
         [--json out.json]
 """
