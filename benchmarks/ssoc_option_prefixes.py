@@ -228,6 +228,12 @@ def _prefix_value(agent: Any, oracle: TerminationOracle, env: Any, options: list
         agent.options = saved
 
 
+def _steps_to_failure(value: float, gamma_beta: float) -> int | None:
+    """d from a deterministic continuation's oracle value gamma_beta^d (None: value 0, no failure within the
+    oracle's horizon)."""
+    return int(round(math.log(value) / math.log(gamma_beta))) if value > 0 else None
+
+
 def _heldout_steps(
     agent: Any, env: Any, episodes: int, seed_base: int, failed_under: list[int] | None = None
 ) -> Iterator[tuple[Any, Any, int, int | None]]:
@@ -307,9 +313,7 @@ def delegation_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> lis
                 # deterministic actions: value = gamma_beta^d, d the steps until options 1..j-1 fail (value 0, d None:
                 # no failure within the oracle's horizon); oracle selection hands up once d is within the threshold's
                 "handup_oracle_values": values,
-                "handup_steps_to_failure": [
-                    int(round(math.log(v) / math.log(c.gamma_beta))) if v > 0 else None for v in values
-                ]
+                "handup_steps_to_failure": [_steps_to_failure(v, c.gamma_beta) for v in values]
                 if c.eval_deterministic
                 else None,
             }
@@ -317,7 +321,15 @@ def delegation_truth(agent: Any, cfg: Any, episodes: int, selection: str) -> lis
     return rows
 
 
-COVERAGE_BINS = ((0, 5), (6, 13), (14, 30), (31, None))  # steps until option 1 fails; None: none within the horizon
+COVERAGE_BINS = ((0, 5), (6, 13), (14, 30), (31, None))  # d, steps until option 1 fails (None: no upper end)
+
+
+def _coverage_key(d: int | None) -> str:
+    """The coverage row a state with d steps to option 1's failure falls in (None: no failure within the horizon)."""
+    if d is None:
+        return "none within the horizon"
+    lo, hi = next((lo, hi) for lo, hi in COVERAGE_BINS if hi is None or d <= hi)
+    return f"{lo}-{hi}" if hi is not None else f">={lo}"
 
 
 def coverage_truth(
@@ -334,7 +346,7 @@ def coverage_truth(
     if not cfg.eval_deterministic:
         raise SystemExit("--coverage-episodes needs the policy mean (eval_deterministic): d is read off the value")
     options = list(agent.options)
-    survive: dict[Any, list[bool]] = {}
+    survive: dict[str, list[bool]] = {}  # row -> whether options 1..2 go on, per state
     by_d: dict[int, list[bool]] = {}
     with _oracle_session(agent, cfg, selection) as (c, oracle, env):
         agent.options = options[:1]  # option 1 alone drives; the session gives all of them back
@@ -342,16 +354,12 @@ def coverage_truth(
             v1 = _prefix_value(agent, oracle, env, options, 1, action)
             a2 = options[1].learner.act(obs, deterministic=True)
             ok = _prefix_value(agent, oracle, env, options, 2, a2) <= c.beta_threshold
-            if v1 > 0:
-                d = int(round(math.log(v1) / math.log(c.gamma_beta)))
+            d = _steps_to_failure(v1, c.gamma_beta)
+            for key in (_coverage_key(d), "needed" if v1 > c.beta_threshold else "not needed"):
+                survive.setdefault(key, []).append(ok)
+            if d is not None:
                 by_d.setdefault(d, []).append(ok)
-                key: Any = next(f"{lo}-{hi}" if hi else f">={lo}" for lo, hi in COVERAGE_BINS if d <= (hi or d))
-            else:
-                key = "none within the horizon"
-            survive.setdefault(key, []).append(ok)
-            survive.setdefault("needed" if v1 > c.beta_threshold else "not needed", []).append(ok)
-    order = [f"{lo}-{hi}" if hi else f">={lo}" for lo, hi in COVERAGE_BINS]
-    order += ["none within the horizon", "needed", "not needed"]
+    order = [_coverage_key(lo) for lo, _ in COVERAGE_BINS] + [_coverage_key(None), "needed", "not needed"]
     bins = [
         {
             "steps_to_option1_failure": key,
