@@ -22,6 +22,7 @@ import tempfile
 from pathlib import Path
 
 from ssoc.config import parse_set_args
+from ssoc.errors import UserError, run_script
 from ssoc.nets import plain_paths
 from ssoc.presets import build_config
 from ssoc.runinfo import versions
@@ -57,7 +58,7 @@ def main() -> None:
             rows = [(int(r["step"]), float(r["wall_time"])) for r in csv.DictReader(f)]
     timed = [r for r in rows if r[0] > cfg.learning_starts]
     if len(timed) < 2:
-        raise SystemExit("too few episodes ended after the updates started: raise --updates")
+        raise UserError("too few episodes ended after the updates started: raise --updates")
     (s0, t0), (s1, t1) = timed[0], timed[-1]
     print(json.dumps({
         "preset": args.preset, "algo": cfg.algo, "env": cfg.env, "device": args.device, "threads": args.threads,
@@ -68,4 +69,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

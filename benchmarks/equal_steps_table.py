@@ -23,18 +23,19 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import sys
 from pathlib import Path
+
+from ssoc.errors import UserError, run_script
 
 
 def ssoc_full_set(path: Path) -> dict:
     """The policy-mean row of the largest option set in an ``ssoc_option_prefixes.py --json`` file."""
     entries = json.loads(path.read_text())
     if len(entries) != 1:
-        raise SystemExit(f"equal_steps_table: {path} holds {len(entries)} runs; give one run per file")
+        raise UserError(f"{path} holds {len(entries)} runs; give one run per file")
     rows = [p for p in entries[0]["prefixes"] if p["actions"] == "mean"]
     if not rows:
-        raise SystemExit(f"equal_steps_table: {path} has no policy-mean prefix")
+        raise UserError(f"{path} has no policy-mean prefix")
     best = max(rows, key=lambda p: p["options"])
     summary = path.parent / "summary.json"
     steps = json.loads(summary.read_text())["steps"] if summary.exists() else None
@@ -51,7 +52,7 @@ def ssoc_full_set(path: Path) -> dict:
 def sac_eval(run: Path, name: str) -> dict:
     f = run / name
     if not f.exists():
-        raise SystemExit(f"equal_steps_table: {f} is missing; run `ssoc eval {run} --episodes 20 --actions mean ...`")
+        raise UserError(f"{f} is missing; run `ssoc eval {run} --episodes 20 --actions mean ...`")
     d = json.loads(f.read_text())
     return {
         "length_mean": d["length_mean"],
@@ -74,7 +75,7 @@ def sac_steps(run: Path, allow_unfinished: bool) -> int:
     steps = json.loads(summary.read_text())["steps"] if summary.exists() else None
     if steps is None or steps < target:
         if not allow_unfinished:
-            raise SystemExit(f"equal_steps_table: {run} has not reached its {target} steps (pass --allow-unfinished)")
+            raise UserError(f"{run} has not reached its {target} steps (pass --allow-unfinished)")
         return -1
     return steps
 
@@ -97,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         run = Path(sac_dir)
         s_fix, s_jit = ssoc_full_set(Path(fixed)), ssoc_full_set(Path(jitter))
         if s_fix["jitter"] or not s_jit["jitter"]:
-            raise SystemExit(f"equal_steps_table: expected fixed starts in {fixed} and jittered ones in {jitter}")
+            raise UserError(f"expected fixed starts in {fixed} and jittered ones in {jitter}")
         a_fix = sac_eval(run, "eval-mean.json")
         a_jit = sac_eval(run, f"eval-mean-jitter{args.jitter:g}.json")
         steps = sac_steps(run, args.allow_unfinished)
@@ -125,4 +126,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_script(main)

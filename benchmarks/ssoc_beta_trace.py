@@ -13,18 +13,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import torch
 
+from ssoc.errors import UserError, run_script
 from ssoc.trainer import load_agent
 
 
 def trace(run: str, level: int, episodes: int, seed0: int) -> list[dict]:
     cfg, agent, env = load_agent(run)
     if not 1 <= level <= agent.k:
-        raise SystemExit(f"error: --level {level}: the run has options 1..{agent.k}")
+        raise UserError(f"--level {level}: the run has options 1..{agent.k}")
     det = cfg.eval_deterministic
     opt = agent.options[level - 1]
     out = []
@@ -76,4 +76,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    run_script(main)

@@ -65,7 +65,7 @@ from typing import Any
 import numpy as np
 
 from ssoc.config import with_start_jitter
-from ssoc.errors import UserError
+from ssoc.errors import UserError, run_script
 from ssoc.nets import plain_paths
 from ssoc.oracle import TerminationOracle, roc_auc, snapshot
 from ssoc.trainer import evaluate, load_agent
@@ -74,13 +74,17 @@ HELDOUT_SEED = 3_000_017  # held-out rollouts for the beta measurement: not the 
 
 
 def run_dirs(paths: list[Path]) -> list[Path]:
+    """Each path is a run directory (it holds checkpoint.pt) or a sweep directory of seed* runs."""
     out = []
     for p in paths:
-        out += (
+        found = (
             [p]
             if (p / "checkpoint.pt").is_file()
             else sorted(d for d in p.glob("seed*") if (d / "checkpoint.pt").is_file())
         )
+        if not found:
+            raise UserError(f"{p}: no checkpoint.pt in it or in a seed* directory under it")
+        out += found
     return out
 
 
@@ -344,7 +348,7 @@ def coverage_truth(
     if agent.k < 2:
         return [], []
     if not cfg.eval_deterministic:
-        raise SystemExit("--coverage-episodes needs the policy mean (eval_deterministic): d is read off the value")
+        raise UserError("--coverage-episodes needs the policy mean (eval_deterministic): d is read off the value")
     options = list(agent.options)
     survive: dict[str, list[bool]] = {}  # row -> whether options 1..2 go on, per state
     by_d: dict[int, list[bool]] = {}
@@ -464,11 +468,8 @@ def main() -> None:
     if args.refit_levels and not args.refit_earlier_betas:
         ap.error("--refit-levels needs --refit-earlier-betas")
     paths = plain_paths() if args.plain_paths else contextlib.nullcontext()
-    try:
-        with paths:
-            measure(args)
-    except UserError as e:
-        raise SystemExit(f"error: {e}") from None
+    with paths:
+        measure(args)
 
 
 def measure(args: argparse.Namespace) -> None:
@@ -483,11 +484,11 @@ def measure(args: argparse.Namespace) -> None:
             cfg = with_start_jitter(cfg, args.start_jitter)
             agent.cfg = cfg
         if cfg.algo != "ssoc":
-            raise SystemExit(f"{run} is not an SSOC run ({cfg.algo})")
+            raise UserError(f"{run} is not an SSOC run ({cfg.algo})")
         episodes = args.episodes or max(cfg.eval_episodes, 1)
         if args.options:
             if not 1 <= args.options <= agent.k:
-                raise SystemExit(f"--options {args.options}: {run} has {agent.k} options")
+                raise UserError(f"--options {args.options}: {run} has {agent.k} options")
             agent.options = agent.options[: args.options]
         sel = args.selection
         if sel == "config":
@@ -501,16 +502,16 @@ def measure(args: argparse.Namespace) -> None:
                 try:
                     levels = [int(v) for v in args.refit_levels.split(",")]
                 except ValueError:
-                    raise SystemExit(f"--refit-levels {args.refit_levels}: integers, e.g. 1,2") from None
+                    raise UserError(f"--refit-levels {args.refit_levels}: integers, e.g. 1,2") from None
                 try:
                     levels = agent.earlier_beta_levels(levels)
                 except ValueError as e:
-                    raise SystemExit(f"--refit-levels {args.refit_levels}: {run}: {e}") from None
+                    raise UserError(f"--refit-levels {args.refit_levels}: {run}: {e}") from None
             refit = agent.refit_earlier_betas(levels)  # its own errors are not the user's input: left to surface
             sel += ", earlier betas refit" + (f" (levels {levels})" if levels else "")
         if args.oracle_levels:
             if args.selection == "oracle":
-                raise SystemExit("--oracle-levels mixes the oracle with learned betas: not with --selection oracle")
+                raise UserError("--oracle-levels mixes the oracle with learned betas: not with --selection oracle")
             levels = {int(v) for v in args.oracle_levels.split(",")}
             oracle_at_levels(agent, levels)
             sel += f", oracle at levels {sorted(levels)}"
@@ -591,4 +592,4 @@ def measure(args: argparse.Namespace) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from ssoc.errors import UserError, run_script
 from ssoc.nets import clear_frame_caches, plain_paths
 from ssoc.trainer import evaluate, load_agent
 
@@ -71,7 +72,7 @@ def main() -> None:
     args = ap.parse_args()
     cfg, agent, env = load_agent(args.run)
     if cfg.algo != "ssoc":
-        raise SystemExit(f"{args.run} is not an SSOC run ({cfg.algo})")
+        raise UserError(f"{args.run} is not an SSOC run ({cfg.algo})")
     out: dict[str, Any] = {"run": str(args.run), "frozen_as_saved": [o.frozen for o in agent.options]}
     out["paths"] = path_differences(agent, env, seed=0)
     env.close()
@@ -101,4 +102,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -6,11 +6,33 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from conftest import tiny_config, train_tiny_rays_ssoc
+from ssoc.errors import UserError, run_script
 from ssoc.trainer import Trainer
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_run_script_exits_like_the_cli(capsys, monkeypatch):
+    """Bad input in a benchmark script is one line on stderr and exit code 2, as in the ``ssoc`` CLI; any other
+    return is the exit code (None is 0), and other errors are not swallowed."""
+    monkeypatch.setattr(sys, "argv", ["/x/some_script.py", "--flag"])
+
+    def bad() -> int:
+        raise UserError("--flag: no such thing")
+
+    def crash() -> int:
+        raise RuntimeError("a bug")
+
+    for main, code in ((bad, 2), (lambda: None, 0), (lambda: 3, 3)):
+        with pytest.raises(SystemExit) as e:
+            run_script(main)
+        assert e.value.code == code
+    assert capsys.readouterr().err == "some_script.py: error: --flag: no such thing\n"
+    with pytest.raises(RuntimeError, match="a bug"):
+        run_script(crash)
 
 
 def test_beta_trace_reports_every_step_of_every_episode(tmp_path):
@@ -35,7 +57,8 @@ def test_beta_trace_reports_every_step_of_every_episode(tmp_path):
         assert ep["steps_above_threshold"] == sum(p > cfg.beta_threshold for p in ep["probs"])
     bad = subprocess.run([sys.executable, str(script), str(tmp_path / "run"), "--level", "5"],
                          capture_output=True, text=True, timeout=300)  # fmt: skip
-    assert bad.returncode != 0 and "--level 5" in bad.stderr
+    assert bad.returncode == 2 and bad.stderr.count("\n") == 1
+    assert bad.stderr.startswith("ssoc_beta_trace.py: error: --level 5: the run has options 1..")
 
 
 def test_option_prefixes_with_jittered_starts_and_plain_paths(tmp_path):
@@ -60,6 +83,9 @@ def test_option_prefixes_with_jittered_starts_and_plain_paths(tmp_path):
             assert len(r["lengths"]) == 6 and abs(np.mean(r["lengths"]) - r["length_mean"]) < 1e-9
             if not extra:
                 assert len(set(r["lengths"])) <= 2
+    empty = subprocess.run([sys.executable, str(script), str(tmp_path / "nothing"), "--episodes", "1"],
+                           capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert empty.returncode == 2 and "nothing: no checkpoint.pt" in empty.stderr  # not a silent empty table
     out = tmp_path / "rounding.json"
     res = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "ssoc_rounding_sensitivity.py"), str(tmp_path / "run"),
@@ -115,10 +141,10 @@ def test_equal_steps_table_counts_seeds_reaching_the_end(tmp_path):
     short = _sac_run(tmp_path / "short", 4000, 5000, 1, 3, [0.0])
     bad = subprocess.run([sys.executable, str(script), "--row", str(fixed), str(jit), str(short)],
                          capture_output=True, text=True, timeout=60)  # fmt: skip
-    assert bad.returncode != 0 and "has not reached its 5000 steps" in bad.stderr
+    assert bad.returncode == 2 and "has not reached its 5000 steps" in bad.stderr and bad.stderr.count("\n") == 1
     swapped = subprocess.run([sys.executable, str(script), "--row", str(jit), str(fixed), str(sac)],
                              capture_output=True, text=True, timeout=60)  # fmt: skip
-    assert swapped.returncode != 0 and "expected fixed starts" in swapped.stderr
+    assert swapped.returncode == 2 and swapped.stderr.startswith("equal_steps_table.py: error: expected fixed starts")
 
 
 def test_delegation_under_oracle_selection_is_always_needed(tmp_path):

@@ -1,6 +1,13 @@
 """Errors the CLI reports on one line: bad user input (exit code 2), a diverged run (exit code 3) and a run
 stopped by SIGTERM (exit code 143, the shell's code for it)."""
 
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import NoReturn
+
 
 class UserError(ValueError):
     """Base class of the errors the CLI reports as bad input."""
@@ -18,3 +25,14 @@ class TrainingStopped(RuntimeError):
     def __init__(self, step: int) -> None:
         super().__init__(f"stopped by SIGTERM at step {step}, checkpoint written")
         self.step = step
+
+
+def run_script(main: Callable[[], int | None]) -> NoReturn:
+    """Run a benchmark script's ``main`` as the ``ssoc`` CLI runs a command: a :class:`UserError` is one line on
+    stderr and exit code 2; otherwise exit with what ``main`` returns (``None`` is 0)."""
+    try:
+        code = main()
+    except UserError as e:
+        print(f"{Path(sys.argv[0]).name}: error: {e}", file=sys.stderr)
+        sys.exit(2)
+    sys.exit(code or 0)
