@@ -67,7 +67,7 @@ def bench(env_id: str, frame_stack: int, steps: int, seed: int = 0) -> dict:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--steps", type=int, default=0, help="steps per env (default: 5000 River Raid, 1500 Duckietown)")
-    p.add_argument("--envs", nargs="*", default=list(CASES))
+    p.add_argument("--envs", nargs="*", default=list(CASES), choices=list(CASES))
     args = p.parse_args()
     warnings.filterwarnings("ignore", category=DeprecationWarning)  # numpy 1.23 warnings inside the simulator
     print(f"# python {platform.python_version()}, numpy {np.__version__}, {platform.processor() or platform.machine()}")

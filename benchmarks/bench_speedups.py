@@ -38,6 +38,7 @@ import torch
 from ssoc.agents import make_agent
 from ssoc.allocator import GLIBC_DEFAULT, TUNED, set_thresholds
 from ssoc.envs.factory import make_env
+from ssoc.errors import run_script
 from ssoc.nets import plain_paths
 from ssoc.presets import build_config
 from ssoc.runinfo import versions
@@ -229,4 +230,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

@@ -20,9 +20,13 @@ from pathlib import Path
 import numpy as np
 
 from ssoc.checkpoint import load_checkpoint
+from ssoc.errors import UserError, run_script
 
 
 def main(roots: list[Path], late_from: int | None = None) -> None:
+    missing = [str(r) for r in roots if not r.is_dir()]
+    if missing:
+        raise UserError(f"no such sweep root: {', '.join(missing)}")
     late = f" eval length, mean from {late_from} |" if late_from is not None else ""
     print(
         "| arm | seed | eval length (distinct lengths) | eval success | train length, last 20 | options"
@@ -117,4 +121,4 @@ if __name__ == "__main__":
     ap.add_argument("--late-from", type=int, default=None, metavar="STEP",
                     help="add the mean evaluation length over the evaluations at or after STEP")  # fmt: skip
     args = ap.parse_args()
-    main(args.roots, args.late_from)
+    run_script(lambda: main(args.roots, args.late_from))

@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 import ssoc  # noqa: F401  (registers the ids)
+from ssoc.errors import run_script
 from ssoc.trainer import EVAL_SEED_OFFSET
 
 
@@ -63,4 +64,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    run_script(main)

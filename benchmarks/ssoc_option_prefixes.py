@@ -101,6 +101,14 @@ def _set_rule(agent: Any, cfg: Any, deterministic: bool, selection: str) -> Any:
     return new
 
 
+def _parse_levels(flag: str, text: str) -> list[int]:
+    """1-based levels from a comma-separated list such as ``1,2``."""
+    try:
+        return [int(v) for v in text.split(",")]
+    except ValueError:
+        raise UserError(f"{flag} {text}: integers, e.g. 1,2") from None
+
+
 def oracle_at_levels(agent: Any, levels: set[int]) -> None:
     """Make ``agent`` ask the termination oracle instead of its classifier beta_{1..i} for the 1-based levels i
     in ``levels`` (the others stay learned); the oracle reads the env that evaluation binds."""
@@ -499,10 +507,7 @@ def measure(args: argparse.Namespace) -> None:
             torch.manual_seed(cfg.seed)
             levels = None
             if args.refit_levels:
-                try:
-                    levels = [int(v) for v in args.refit_levels.split(",")]
-                except ValueError:
-                    raise UserError(f"--refit-levels {args.refit_levels}: integers, e.g. 1,2") from None
+                levels = _parse_levels("--refit-levels", args.refit_levels)
                 try:
                     levels = agent.earlier_beta_levels(levels)
                 except ValueError as e:
@@ -512,7 +517,9 @@ def measure(args: argparse.Namespace) -> None:
         if args.oracle_levels:
             if args.selection == "oracle":
                 raise UserError("--oracle-levels mixes the oracle with learned betas: not with --selection oracle")
-            levels = {int(v) for v in args.oracle_levels.split(",")}
+            levels = set(_parse_levels("--oracle-levels", args.oracle_levels))
+            if not levels <= set(range(1, agent.k + 1)):
+                raise UserError(f"--oracle-levels {args.oracle_levels}: {run} has betas beta_1..{agent.k}")
             oracle_at_levels(agent, levels)
             sel += f", oracle at levels {sorted(levels)}"
         entry: dict[str, Any] = {"run": str(run), "selection": sel, "episodes": episodes}

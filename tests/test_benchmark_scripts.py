@@ -86,6 +86,14 @@ def test_option_prefixes_with_jittered_starts_and_plain_paths(tmp_path):
     empty = subprocess.run([sys.executable, str(script), str(tmp_path / "nothing"), "--episodes", "1"],
                            capture_output=True, text=True, timeout=300)  # fmt: skip
     assert empty.returncode == 2 and "nothing: no checkpoint.pt" in empty.stderr  # not a silent empty table
+    assert empty.stderr.count("\n") == 1
+    for levels, msg in (("9", "has betas beta_1.."), ("a,b", "integers, e.g. 1,2")):
+        bad = subprocess.run([sys.executable, str(script), str(tmp_path / "run"), "--oracle-levels", levels],
+                             capture_output=True, text=True, timeout=300)  # fmt: skip
+        assert bad.returncode == 2 and msg in bad.stderr and bad.stderr.count("\n") == 1, bad.stderr
+    sweep = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "corridor_sweep_table.py"), str(tmp_path / "no")],
+                           capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert sweep.returncode == 2 and sweep.stdout == "" and "no such sweep root" in sweep.stderr
     out = tmp_path / "rounding.json"
     res = subprocess.run(
         [sys.executable, str(ROOT / "benchmarks" / "ssoc_rounding_sensitivity.py"), str(tmp_path / "run"),
