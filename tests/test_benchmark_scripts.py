@@ -16,8 +16,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_run_script_exits_like_the_cli(capsys, monkeypatch):
-    """Bad input in a benchmark script is one line on stderr and exit code 2, as in the ``ssoc`` CLI; any other
-    return is the exit code (None is 0), and other errors are not swallowed."""
+    """Bad input in a benchmark script is one line on stderr and exit code 2, as in the ``ssoc`` CLI, Ctrl-C one
+    line and code 130; any other return is the exit code (None is 0), and other errors are not swallowed."""
     monkeypatch.setattr(sys, "argv", ["/x/some_script.py", "--flag"])
 
     def bad() -> int:
@@ -31,6 +31,13 @@ def test_run_script_exits_like_the_cli(capsys, monkeypatch):
             run_script(main)
         assert e.value.code == code
     assert capsys.readouterr().err == "some_script.py: error: --flag: no such thing\n"
+
+    def interrupted() -> int:
+        raise KeyboardInterrupt
+
+    with pytest.raises(SystemExit) as e:
+        run_script(interrupted)
+    assert e.value.code == 130 and capsys.readouterr().err == "some_script.py: interrupted\n"
     with pytest.raises(RuntimeError, match="a bug"):
         run_script(crash)
 
@@ -221,3 +228,24 @@ def test_delegation_under_oracle_selection_is_always_needed(tmp_path):
         assert sum(r["options12_survive"] for r in per_d if r["d"] <= 13) == survivors(near)
         if "14-30" in cov:
             assert sum(r["states"] for r in per_d if 14 <= r["d"] <= 30) == cov["14-30"]["states"]
+
+
+def test_rate_and_rounding_scripts_refuse_bad_input_with_code_2(tmp_path):
+    """bench_training_rate.py and ssoc_rounding_sensitivity.py: an unknown preset or field, a folder that is no run
+    and a run of another algorithm are one line on stderr and exit code 2, before any training or evaluation."""
+    sac = tmp_path / "sac"
+    t = Trainer(tiny_config(steps=60), sac, progress=False)
+    t.train()
+    t.close()
+    rate = ROOT / "benchmarks" / "bench_training_rate.py"
+    rounding = ROOT / "benchmarks" / "ssoc_rounding_sensitivity.py"
+    cases = [
+        ([str(rate), "--preset", "no-such-preset"], "unknown preset 'no-such-preset'"),
+        ([str(rate), "--preset", "corridor-rays", "--set", "bogus=1"], "unknown config field(s): bogus"),
+        ([str(rounding), str(tmp_path / "missing")], "is not a run directory"),
+        ([str(rounding), str(sac)], "is not an SSOC run (sac)"),
+    ]
+    for argv, message in cases:
+        res = subprocess.run([sys.executable, *argv], capture_output=True, text=True, timeout=120)
+        assert res.returncode == 2, (argv, res.stderr)
+        assert res.stderr.count("\n") == 1 and message in res.stderr, res.stderr

@@ -113,6 +113,21 @@ def test_load_agent_for_eval(tmp_path):
     env.close()
 
 
+def test_a_checkpoint_that_does_not_fit_its_config_is_one_line_error(tmp_path):
+    """Weights of other shapes (config.json edited after training) give a CheckpointError (CLI exit code 2) whose
+    message is one line, not torch's multi-line state_dict report."""
+    run(tmp_path, "run")
+    path = tmp_path / "run" / "config.json"
+    info = json.loads(path.read_text())
+    info["config"]["mlp_hidden"] = [24, 24]
+    path.write_text(json.dumps(info))
+    with pytest.raises(CheckpointError, match="does not match its config.json") as failed:
+        load_agent(tmp_path / "run")
+    message = str(failed.value)
+    assert "\n" not in message and "\t" not in message and len(message) < 600
+    assert "size mismatch" in message or "Missing key" in message or "Unexpected key" in message
+
+
 def test_old_config_json_resumes_with_the_behaviour_it_had(tmp_path, capsys):
     from ssoc.trainer import load_run_config
 

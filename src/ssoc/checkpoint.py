@@ -18,6 +18,13 @@ class CheckpointError(UserError):
     """A checkpoint that cannot be read (missing, truncated, not ours): the CLI exits with code 2."""
 
 
+def mismatch_summary(error: BaseException, limit: int = 400) -> str:
+    """``error`` (torch's multi-line "Error(s) in loading state_dict ..." or a KeyError) as one line of at most
+    ``limit`` characters, for a :class:`CheckpointError` message: the CLI prints errors on one line."""
+    text = " ".join(str(error).split())
+    return text if len(text) <= limit else text[: limit - 3].rstrip() + "..."
+
+
 def write_atomic(path: str | os.PathLike, write: Callable[[BinaryIO], None]) -> None:
     """Call ``write`` on a temporary file in ``path``'s folder, fsync it, then rename it over ``path``: a reader
     sees either the old file or the new one, never a half-written file."""

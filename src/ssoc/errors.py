@@ -29,10 +29,15 @@ class TrainingStopped(RuntimeError):
 
 def run_script(main: Callable[[], int | None]) -> NoReturn:
     """Run a benchmark script's ``main`` as the ``ssoc`` CLI runs a command: a :class:`UserError` is one line on
-    stderr and exit code 2; otherwise exit with what ``main`` returns (``None`` is 0)."""
+    stderr and exit code 2; Ctrl-C is one line and exit code 130 (the shell's code for SIGINT), not a traceback;
+    otherwise exit with what ``main`` returns (``None`` is 0)."""
+    name = Path(sys.argv[0]).name
     try:
         code = main()
     except UserError as e:
-        print(f"{Path(sys.argv[0]).name}: error: {e}", file=sys.stderr)
+        print(f"{name}: error: {e}", file=sys.stderr)
         sys.exit(2)
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted", file=sys.stderr)
+        sys.exit(130)
     sys.exit(code or 0)

@@ -57,6 +57,7 @@ from ssoc.checkpoint import (
     CheckpointError,
     RunDirLock,
     load_checkpoint,
+    mismatch_summary,
     save_atomic,
     write_atomic,
     write_json_atomic,
@@ -400,7 +401,9 @@ class Trainer:
             self.rng.bit_generator.state = json.loads(ck["rng"])
             torch.set_rng_state(ck["torch_rng"])
         except (KeyError, RuntimeError, ValueError) as e:
-            raise CheckpointError(f"checkpoint {self.ckpt_path} does not match this configuration: {e}") from e
+            raise CheckpointError(
+                f"checkpoint {self.ckpt_path} does not match this configuration: {mismatch_summary(e)}"
+            ) from e
         set_learning_rate(self.agent, self.cfg.lr)  # the saved optimizer states bring the lr they were saved with
         self.step, self.episode = int(ck["step"]), int(ck["episode"])
         self.last_eval, self.wall_time = int(ck["last_eval"]), float(ck["wall_time"])
@@ -591,5 +594,5 @@ def load_agent(
     try:
         agent.load_state_dict(ck["agent"])
     except (KeyError, RuntimeError, ValueError) as e:
-        raise CheckpointError(f"checkpoint in {run_dir} does not match its config.json: {e}") from e
+        raise CheckpointError(f"checkpoint in {run_dir} does not match its config.json: {mismatch_summary(e)}") from e
     return cfg, agent, env
