@@ -249,3 +249,34 @@ def test_rate_and_rounding_scripts_refuse_bad_input_with_code_2(tmp_path):
         res = subprocess.run([sys.executable, *argv], capture_output=True, text=True, timeout=120)
         assert res.returncode == 2, (argv, res.stderr)
         assert res.stderr.count("\n") == 1 and message in res.stderr, res.stderr
+
+
+def test_same_run_check_tells_a_rerun_from_another_seed(tmp_path):
+    """Two runs of one config and seed agree row for row (wall time aside), also against a folder of copied CSVs
+    and when one run is shorter; another seed differs (exit 1); a folder without logs is bad input (exit 2)."""
+    for name, seed, steps in (("a", 0, 240), ("b", 0, 160), ("c", 1, 240)):
+        t = Trainer(tiny_config(steps=steps, seed=seed), tmp_path / name, progress=False)
+        t.train()
+        t.close()
+    copy = tmp_path / "copied"
+    copy.mkdir()
+    for f in ("episodes.csv", "scalars.csv"):
+        (copy / f).write_bytes((tmp_path / "a" / f).read_bytes())
+    script = ROOT / "benchmarks" / "same_run_check.py"
+
+    def check(a: str, b: str) -> tuple[subprocess.CompletedProcess, dict]:
+        out = tmp_path / f"{a}-{b}.json"
+        res = subprocess.run([sys.executable, str(script), str(tmp_path / a), str(tmp_path / b), "--json", str(out)],
+                             capture_output=True, text=True, timeout=120)  # fmt: skip
+        return res, json.loads(out.read_text()) if out.exists() else {}
+
+    res, out = check("a", "b")
+    assert res.returncode == 0 and out["same"] and out["up_to_step"] <= 160, res.stdout
+    assert out["episodes"]["rows_agreeing"] > 5 and out["scalars"]["rows_agreeing"] > 5
+    res, out = check("copied", "a")
+    assert res.returncode == 0 and out["same"] and out["up_to_step"] > 160
+    res, out = check("a", "c")
+    assert res.returncode == 1 and "NOT the same run" in res.stdout and not out["same"]
+    assert out["episodes"]["first_difference"] is not None
+    res, _ = check("a", "missing")
+    assert res.returncode == 2 and res.stderr.count("\n") == 1 and "no episodes.csv" in res.stderr
