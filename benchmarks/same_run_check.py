@@ -3,10 +3,11 @@
 A run of ssoc is determined by its config and seed (on one device kind and thread count): a rerun on another
 machine, or a run resumed from its checkpoints, must log the same episodes and the same training scalars. This
 script checks it for two run directories, or a run directory and a folder of its copied CSVs (``episodes.csv``,
-``scalars.csv``, as kept under ``docs/evidence/``): every column of ``episodes.csv`` except the wall-clock time,
-and every row of ``scalars.csv`` before the last step both logs hold (a finished run logs its final evaluation
-at its last step). It prints how many rows agree and the first row that does not; the exit code is 0 when all
-agree, 1 when they differ, 2 on bad input.
+``scalars.csv``, as kept under ``docs/evidence/``): every column of ``episodes.csv`` but the wall-clock time, and
+every row of ``scalars.csv`` but wall-clock seconds, before the last step both logs hold (a finished run logs its
+final evaluation at its last step). It prints how many rows agree and the first row that does not; the exit code
+is 0 when all agree, 1 when they differ, 2 on bad input. Runs resumed from checkpoints older than 2026-12-21 log
+fewer steps into the first train/ means after each resume: such rows differ though the run is the same.
 
     python benchmarks/same_run_check.py runs/pixels/sac/seed0 docs/evidence/pixel-composition/sac-seed0-in-progress
 """
@@ -20,7 +21,12 @@ from pathlib import Path
 
 from ssoc.errors import UserError, run_script
 
-TIME_COLUMNS = {"wall_time"}  # the only columns that depend on the machine rather than the run
+TIME_COLUMNS = {"wall_time"}  # episodes.csv: the only column that depends on the machine rather than the run
+
+
+def timed(row: dict[str, str]) -> bool:
+    """A scalars.csv row of wall-clock seconds (SSOC's ``train/option{k}_train_seconds``)."""
+    return row.get("tag", "").endswith("_seconds")
 
 
 def read_rows(folder: Path, name: str) -> list[dict[str, str]]:
@@ -28,24 +34,40 @@ def read_rows(folder: Path, name: str) -> list[dict[str, str]]:
     if not path.is_file():
         raise UserError(f"{folder}: no {name}")
     with path.open(newline="") as f:  # a line still being written by a live run has missing fields: dropped
-        return [r for r in csv.DictReader(f) if None not in r.values() and None not in r]
-
-
-def common_prefix(a: list[dict[str, str]], b: list[dict[str, str]], last_step: int) -> tuple[int, int | None]:
-    """(rows compared, index of the first differing row or None), over the rows with step <= last_step."""
-    a, b = upto(a, last_step), upto(b, last_step)
-    for i, (ra, rb) in enumerate(zip(a, b, strict=False)):
-        if {k: v for k, v in ra.items() if k not in TIME_COLUMNS} != {
-            k: v for k, v in rb.items() if k not in TIME_COLUMNS
-        }:
-            return i, i
-    if len(a) != len(b):  # one log has rows the other lacks at the same steps
-        return min(len(a), len(b)), min(len(a), len(b))
-    return len(a), None
+        return [r for r in csv.DictReader(f) if None not in r.values() and None not in r and not timed(r)]
 
 
 def upto(rows: list[dict[str, str]], last_step: int) -> list[dict[str, str]]:
     return [r for r in rows if int(r["step"]) <= last_step]
+
+
+def untimed(row: dict[str, str]) -> dict[str, str]:
+    return {k: v for k, v in row.items() if k not in TIME_COLUMNS}
+
+
+def compare_rows(a: list[dict[str, str]], b: list[dict[str, str]]) -> dict:
+    """Row by row. While both logs have rows at the same steps, every differing row is counted (a resume's short
+    first window differs in its rows alone); where one log has a row the other lacks, the rest is not aligned and
+    the comparison stops there."""
+    agreeing, differing, first = 0, [], None
+    for ra, rb in zip(a, b, strict=False):
+        if ra["step"] != rb["step"] or ra.get("tag") != rb.get("tag"):  # out of step: nothing after lines up
+            first = first or {"a": ra, "b": rb}
+            differing.append(int(rb["step"]))
+            break
+        if untimed(ra) == untimed(rb):
+            agreeing += 1
+        else:
+            first = first or {"a": ra, "b": rb}
+            differing.append(int(ra["step"]))
+    else:
+        if len(a) != len(b):
+            longer = a if len(a) > len(b) else b
+            extra = longer[min(len(a), len(b))]
+            first = first or {"a": extra if longer is a else None, "b": extra if longer is b else None}
+            differing.append(int(extra["step"]))
+    return {"rows_agreeing": agreeing, "rows_differing": len(differing), "steps_differing": sorted(set(differing)),
+            "first_difference": first}  # fmt: skip
 
 
 def compare(run_a: Path, run_b: Path) -> dict:
@@ -58,13 +80,7 @@ def compare(run_a: Path, run_b: Path) -> dict:
     out: dict = {"a": str(run_a), "b": str(run_b), "up_to_step": last}
     # scalars strictly before the last step: a run that ends there logs its final evaluation at it
     for name, logs, upto_step in (("episodes", episodes, last), ("scalars", scalars, last - 1)):
-        n, first = common_prefix(logs[run_a], logs[run_b], upto_step)
-        row = None
-        if first is not None:
-            cut = [upto(logs[p], upto_step) for p in (run_a, run_b)]
-            row = {"a": cut[0][first] if first < len(cut[0]) else None,
-                   "b": cut[1][first] if first < len(cut[1]) else None}  # fmt: skip
-        out[name] = {"rows_agreeing": n, "first_difference": row}
+        out[name] = compare_rows(upto(logs[run_a], upto_step), upto(logs[run_b], upto_step))
     out["same"] = all(out[k]["first_difference"] is None for k in ("episodes", "scalars"))
     return out
 
@@ -78,7 +94,10 @@ def main() -> int:
     out = compare(args.a, args.b)
     for name in ("episodes", "scalars"):
         r = out[name]
-        verdict = "agree" if r["first_difference"] is None else f"differ first at {r['first_difference']}"
+        verdict = "none differs"
+        if r["first_difference"] is not None:
+            steps = ", ".join(map(str, r["steps_differing"][:10])) + (" ..." if len(r["steps_differing"]) > 10 else "")
+            verdict = f"{r['rows_differing']} differ, at steps {steps}; the first: {r['first_difference']}"
         print(f"{name}.csv up to step {out['up_to_step']}: {r['rows_agreeing']} rows agree; {verdict}")
     print("same run" if out["same"] else "NOT the same run")
     if args.json:

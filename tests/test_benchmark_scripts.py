@@ -278,5 +278,16 @@ def test_same_run_check_tells_a_rerun_from_another_seed(tmp_path):
     res, out = check("a", "c")
     assert res.returncode == 1 and "NOT the same run" in res.stdout and not out["same"]
     assert out["episodes"]["first_difference"] is not None
+    edited = tmp_path / "edited"  # one value changed, as a resume's short first window changes its means
+    edited.mkdir()
+    (edited / "episodes.csv").write_bytes((copy / "episodes.csv").read_bytes())
+    lines = (copy / "scalars.csv").read_text().splitlines()
+    step, tag, _ = lines[3].split(",")
+    lines[3] = f"{step},{tag},12345"
+    (edited / "scalars.csv").write_text("\n".join(lines) + "\n")
+    res, out = check("copied", "edited")
+    assert res.returncode == 1 and out["episodes"]["first_difference"] is None
+    assert out["scalars"]["rows_differing"] == 1 and out["scalars"]["steps_differing"] == [int(step)]
+    assert out["scalars"]["rows_agreeing"] > 5
     res, _ = check("a", "missing")
     assert res.returncode == 2 and res.stderr.count("\n") == 1 and "no episodes.csv" in res.stderr

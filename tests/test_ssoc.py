@@ -350,6 +350,11 @@ def test_ssoc_resume_mid_option_is_exact(tmp_path, earlier_beta_td, anchor):
             assert torch.equal(x, y), k
         for (k, x), y in zip(a.beta.state_dict().items(), b.beta.state_dict().values(), strict=True):
             assert torch.equal(x, y), k  # with earlier_beta_td, option 1's beta stepped on after its freeze
+    # the logs too: train/ means (the window travels in the checkpoint), the option's end metrics, the evaluation;
+    # all but the wall-clock seconds an option took
+    logs = [[row for row in (tmp_path / run / "scalars.csv").read_text().splitlines() if "_seconds," not in row]
+            for run in ("full", "cut")]  # fmt: skip
+    assert logs[0] == logs[1] and len(logs[0]) > 20
 
 
 def test_option_end_checkpoint_branches_the_run_exactly(tmp_path):

@@ -71,6 +71,26 @@ def test_resume_is_exact(tmp_path):
     steps = [int(r["step"]) for r in csv.DictReader((tmp_path / "cut" / "episodes.csv").open())]
     full_steps = [int(r["step"]) for r in csv.DictReader((tmp_path / "full" / "episodes.csv").open())]
     assert steps == full_steps  # rows past the checkpoint were dropped, then written again once
+    assert ck["step"] % cfg.log_every  # the checkpoint fell inside a window of logged means ...
+    # ... which the checkpoint carries: the resumed run's train/ means are the uninterrupted run's, row for row
+    assert (tmp_path / "cut" / "scalars.csv").read_text() == (tmp_path / "full" / "scalars.csv").read_text()
+
+
+def test_a_checkpoint_without_the_log_window_still_resumes(tmp_path):
+    """Checkpoints written before the train/ window was saved resume; only the first log row after them averages
+    fewer steps."""
+    cfg = tiny_config()
+    t = Trainer(cfg, tmp_path / "run", progress=False)
+    t.train(stop_after=170)
+    t.close()
+    path = tmp_path / "run" / "checkpoint.pt"
+    ck = load_checkpoint(path)
+    assert json.loads(ck.pop("log_window"))  # mid-window: something to lose
+    save_atomic(ck, path)
+    resumed = Trainer(cfg, tmp_path / "run", resume=True, progress=False)
+    assert resumed.log_window == {}
+    assert resumed.train()["steps"] == cfg.steps
+    resumed.close()
 
 
 def test_existing_run_dir_is_refused(tmp_path):

@@ -323,6 +323,7 @@ class Trainer:
         self.last_checkpoint = 0
         self.last_eval = 0
         self.wall_time = 0.0
+        self.log_window: dict[str, list[float]] = defaultdict(list)  # train/ metrics since the last log row
         self.ckpt_path = self.run_dir / "checkpoint.pt"
         self._eval_env: gym.Env | None = None
         resume_step = None
@@ -376,6 +377,8 @@ class Trainer:
             "buffers": {k: b.state_dict() for k, b in self.agent.buffers().items()},
             "rng": json.dumps(self.rng.bit_generator.state),
             "torch_rng": torch.get_rng_state(),
+            # the train/ metrics since the last log row: a resumed run logs the same means as an uninterrupted one
+            "log_window": json.dumps(self.log_window),
         }
 
     def save(self) -> None:
@@ -408,6 +411,8 @@ class Trainer:
         self.step, self.episode = int(ck["step"]), int(ck["episode"])
         self.last_eval, self.wall_time = int(ck["last_eval"]), float(ck["wall_time"])
         self.last_checkpoint = self.step
+        # checkpoints before the window was saved: the first log row after the resume averages fewer steps
+        self.log_window = defaultdict(list, json.loads(ck.get("log_window", "{}")))
 
     def _diverged(self, what: str, step: int) -> typing.NoReturn:
         last = f"step {self.last_checkpoint}" if self.ckpt_path.is_file() else "none"
@@ -434,7 +439,7 @@ class Trainer:
             from tqdm.auto import tqdm
 
             bar = tqdm(total=cfg.steps, initial=self.step, unit="step", dynamic_ncols=True, smoothing=0.05)
-        window: dict[str, list[float]] = defaultdict(list)
+        window = self.log_window
         start, steps_this_call = time.perf_counter(), 0
         wall0 = self.wall_time
         last_ep: dict[str, Any] = {}
