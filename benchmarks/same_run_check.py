@@ -6,8 +6,9 @@ script checks it for two run directories, or a run directory and a folder of its
 ``scalars.csv``, as kept under ``docs/evidence/``): every column of ``episodes.csv`` but the wall-clock time, and
 every row of ``scalars.csv`` but wall-clock seconds, before the last step both logs hold (a finished run logs its
 final evaluation at its last step). It prints how many rows agree and the first row that does not; the exit code
-is 0 when all agree, 1 when they differ, 2 on bad input. Runs resumed from checkpoints older than 2026-12-21 log
-fewer steps into the first train/ means after each resume: such rows differ though the run is the same.
+is 0 when all agree, 1 when they differ, 2 on bad input. A run resumed from a checkpoint without a ``log_window``
+(made before 2026-12-21) logs fewer steps into the first train/ means after that resume, unless it was made at a
+multiple of ``log_every``: those rows differ though the run is the same.
 
     python benchmarks/same_run_check.py runs/pixels/sac/seed0 docs/evidence/pixel-composition/sac-seed0-in-progress
 """
@@ -16,7 +17,9 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import json
+from collections import Counter
 from pathlib import Path
 
 from ssoc.errors import UserError, run_script
@@ -30,11 +33,20 @@ def timed(row: dict[str, str]) -> bool:
 
 
 def read_rows(folder: Path, name: str) -> list[dict[str, str]]:
+    """The file's complete rows: a live run's last line may still be half-written (no newline yet): dropped."""
     path = folder / name
     if not path.is_file():
         raise UserError(f"{folder}: no {name}")
-    with path.open(newline="") as f:  # a line still being written by a live run has missing fields: dropped
-        return [r for r in csv.DictReader(f) if None not in r.values() and None not in r and not timed(r)]
+    text = path.read_text()
+    if text and not text.endswith("\n"):
+        text = text[: text.rfind("\n") + 1]
+    rows = [r for r in csv.DictReader(io.StringIO(text)) if not timed(r)]
+    for r in rows:
+        try:
+            r["step"] = str(int(r["step"]))
+        except (KeyError, TypeError, ValueError):
+            raise UserError(f"{path}: not a run log (a row without an integer step: {r})") from None
+    return rows
 
 
 def upto(rows: list[dict[str, str]], last_step: int) -> list[dict[str, str]]:
@@ -45,40 +57,52 @@ def untimed(row: dict[str, str]) -> dict[str, str]:
     return {k: v for k, v in row.items() if k not in TIME_COLUMNS}
 
 
+def keyed(rows: list[dict[str, str]]) -> dict[tuple[int, str, int], dict[str, str]]:
+    """Rows by (step, tag or episode, how many such rows came before): a row missing from one log leaves the
+    others aligned, and a row logged twice is told apart from a single one."""
+    seen: Counter = Counter()
+    out = {}
+    for r in rows:
+        what = r.get("tag") or r.get("episode") or ""
+        key = (int(r["step"]), what, seen[(r["step"], what)])
+        seen[(r["step"], what)] += 1
+        out[key] = r
+    return out
+
+
 def compare_rows(a: list[dict[str, str]], b: list[dict[str, str]]) -> dict:
-    """Row by row. While both logs have rows at the same steps, every differing row is counted (a resume's short
-    first window differs in its rows alone); where one log has a row the other lacks, the rest is not aligned and
-    the comparison stops there."""
-    agreeing, differing, first = 0, [], None
-    for ra, rb in zip(a, b, strict=False):
-        if ra["step"] != rb["step"] or ra.get("tag") != rb.get("tag"):  # out of step: nothing after lines up
-            first = first or {"a": ra, "b": rb}
-            differing.append(int(rb["step"]))
-            break
-        if untimed(ra) == untimed(rb):
+    """Every row of either log: agreeing, differing, or in one log only (counted as differing)."""
+    ka, kb = keyed(a), keyed(b)
+    agreeing, differing = 0, []
+    for key in sorted(ka.keys() | kb.keys()):
+        ra, rb = ka.get(key), kb.get(key)
+        if ra is not None and rb is not None and untimed(ra) == untimed(rb):
             agreeing += 1
         else:
-            first = first or {"a": ra, "b": rb}
-            differing.append(int(ra["step"]))
-    else:
-        if len(a) != len(b):
-            longer = a if len(a) > len(b) else b
-            extra = longer[min(len(a), len(b))]
-            first = first or {"a": extra if longer is a else None, "b": extra if longer is b else None}
-            differing.append(int(extra["step"]))
-    return {"rows_agreeing": agreeing, "rows_differing": len(differing), "steps_differing": sorted(set(differing)),
-            "first_difference": first}  # fmt: skip
+            differing.append((key, ra, rb))
+    first = {"a": differing[0][1], "b": differing[0][2]} if differing else None
+    return {"rows_agreeing": agreeing, "rows_differing": len(differing),
+            "steps_differing": sorted({key[0] for key, _, _ in differing}), "first_difference": first}  # fmt: skip
+
+
+def last_step(episodes: list[dict[str, str]], scalars: list[dict[str, str]]) -> int:
+    """The last step up to which a run's logs are complete on disk: the two files are flushed separately."""
+    steps = [int(episodes[-1]["step"])]
+    if scalars:
+        steps.append(int(scalars[-1]["step"]))
+    return min(steps)
 
 
 def compare(run_a: Path, run_b: Path) -> dict:
-    """Both logs, cut to the last step both reached (by their episodes.csv), compared row by row."""
+    """Both logs, cut to the last step both reached, compared row by row."""
     episodes = {p: read_rows(p, "episodes.csv") for p in (run_a, run_b)}
     scalars = {p: read_rows(p, "scalars.csv") for p in (run_a, run_b)}
     if not episodes[run_a] or not episodes[run_b]:
         raise UserError("a run has no finished episode yet: nothing to compare")
-    last = min(int(episodes[p][-1]["step"]) for p in (run_a, run_b))
+    last = min(last_step(episodes[p], scalars[p]) for p in (run_a, run_b))
     out: dict = {"a": str(run_a), "b": str(run_b), "up_to_step": last}
-    # scalars strictly before the last step: a run that ends there logs its final evaluation at it
+    # scalars strictly before the last step: a run that ends there logs its final evaluation at it, and a live
+    # run's last scalar step may not be complete yet
     for name, logs, upto_step in (("episodes", episodes, last), ("scalars", scalars, last - 1)):
         out[name] = compare_rows(upto(logs[run_a], upto_step), upto(logs[run_b], upto_step))
     out["same"] = all(out[k]["first_difference"] is None for k in ("episodes", "scalars"))

@@ -289,5 +289,16 @@ def test_same_run_check_tells_a_rerun_from_another_seed(tmp_path):
     assert res.returncode == 1 and out["episodes"]["first_difference"] is None
     assert out["scalars"]["rows_differing"] == 1 and out["scalars"]["steps_differing"] == [int(step)]
     assert out["scalars"]["rows_agreeing"] > 5
+    n_rows = out["scalars"]["rows_agreeing"] + 1
+    # a row missing in the middle is one difference, the rows after it still line up; a half-written last line
+    # (a live run's) is not read
+    del lines[3]
+    (edited / "scalars.csv").write_text("\n".join(lines) + "\n" + lines[-1][:-2])
+    res, out = check("copied", "edited")
+    assert res.returncode == 1 and out["scalars"]["rows_differing"] == 1
+    assert out["scalars"]["rows_agreeing"] == n_rows - 1
+    (edited / "scalars.csv").write_text("step,tag,value\nnot-a-step,x,1\n")
+    res, _ = check("copied", "edited")
+    assert res.returncode == 2 and "not a run log" in res.stderr and res.stderr.count("\n") == 1
     res, _ = check("a", "missing")
     assert res.returncode == 2 and res.stderr.count("\n") == 1 and "no episodes.csv" in res.stderr

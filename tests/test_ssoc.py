@@ -1,4 +1,5 @@
 import copy
+import csv
 import dataclasses
 import json
 import shutil
@@ -355,6 +356,34 @@ def test_ssoc_resume_mid_option_is_exact(tmp_path, earlier_beta_td, anchor):
     logs = [[row for row in (tmp_path / run / "scalars.csv").read_text().splitlines() if "_seconds," not in row]
             for run in ("full", "cut")]  # fmt: skip
     assert logs[0] == logs[1] and len(logs[0]) > 20
+
+
+def test_a_resume_after_an_option_end_does_not_end_it_twice(tmp_path):
+    """Killed after option 1's end and before the next scheduled checkpoint, a run resumes from the checkpoint
+    written after the end (not the one before it): the end's refits and log rows are not repeated, and the resumed
+    run's logs equal the uninterrupted run's."""
+    cfg = tiny_config(
+        algo="ssoc", max_options=2, steps=500, lr=3e-3, alpha_min=0.01, option_max_steps=200,
+        learning_starts=30, bce_rollout_transitions=80, bce_steps=10, checkpoint_every=1000,
+    )  # fmt: skip
+    full = Trainer(cfg, tmp_path / "full", progress=False)
+    full.train()
+    full.close()
+    rows = csv.DictReader((tmp_path / "full" / "scalars.csv").open())
+    end_step = next(int(r["step"]) for r in rows if r["tag"] == "train/option_finished")
+    assert 0 < end_step < 480
+    cut = Trainer(cfg, tmp_path / "cut", progress=False)
+    cut.train(stop_after=end_step + 15)  # option 2 is training; no checkpoint since the end
+    cut.close()
+    assert load_checkpoint(tmp_path / "cut" / "checkpoint.pt")["step"] == end_step
+    resumed = Trainer(cfg, tmp_path / "cut", resume=True, progress=False)
+    assert resumed.agent.k == 2 and not resumed.agent.option_end_pending
+    resumed.train()
+    resumed.close()
+    logs = [[row for row in (tmp_path / run / "scalars.csv").read_text().splitlines() if "_seconds," not in row]
+            for run in ("full", "cut")]  # fmt: skip
+    assert logs[0] == logs[1]
+    assert [h["option"] for h in resumed.agent.history] == [h["option"] for h in full.agent.history]
 
 
 def test_option_end_checkpoint_branches_the_run_exactly(tmp_path):

@@ -93,6 +93,13 @@ def test_a_checkpoint_without_the_log_window_still_resumes(tmp_path):
     resumed.close()
 
 
+def test_no_train_log_keeps_no_window(tmp_path):
+    """log_every=0 logs no train/ means, so the checkpoint carries no window to grow with the run."""
+    run(tmp_path, "run", log_every=0)
+    assert load_checkpoint(tmp_path / "run" / "checkpoint.pt")["log_window"] == "{}"
+    assert "train/" not in (tmp_path / "run" / "scalars.csv").read_text()
+
+
 def test_existing_run_dir_is_refused(tmp_path):
     run(tmp_path, "run")
     with pytest.raises(ValueError, match="already holds a run"):

@@ -403,7 +403,11 @@ class Trainer:
                 b.load_state_dict(ck["buffers"][k])
             self.rng.bit_generator.state = json.loads(ck["rng"])
             torch.set_rng_state(ck["torch_rng"])
-        except (KeyError, RuntimeError, ValueError) as e:
+            # a checkpoint without it (before 2026-12-21) resumes with an empty window: the first train/ means
+            # logged after the resume then average fewer steps (unless it was made at a multiple of log_every)
+            window = json.loads(ck.get("log_window", "{}"))
+            self.log_window = defaultdict(list, {str(k): [float(v) for v in vs] for k, vs in window.items()})
+        except (KeyError, RuntimeError, ValueError, TypeError, AttributeError) as e:
             raise CheckpointError(
                 f"checkpoint {self.ckpt_path} does not match this configuration: {mismatch_summary(e)}"
             ) from e
@@ -411,8 +415,6 @@ class Trainer:
         self.step, self.episode = int(ck["step"]), int(ck["episode"])
         self.last_eval, self.wall_time = int(ck["last_eval"]), float(ck["wall_time"])
         self.last_checkpoint = self.step
-        # checkpoints before the window was saved: the first log row after the resume averages fewer steps
-        self.log_window = defaultdict(list, json.loads(ck.get("log_window", "{}")))
 
     def _diverged(self, what: str, step: int) -> typing.NoReturn:
         last = f"step {self.last_checkpoint}" if self.ckpt_path.is_file() else "none"
@@ -472,7 +474,8 @@ class Trainer:
                     for k, v in metrics.items():
                         if not math.isfinite(v) and guarded_metric(k):  # host floats: no device sync
                             self._diverged(f"{k} ({v})", self.step + 1)
-                        window[k].append(v)
+                        if cfg.log_every:  # else nothing logs train/ means: keep no window
+                            window[k].append(float(v))
                     obs = next_obs
                     ep_ret += r
                     ep_len += 1
@@ -553,6 +556,9 @@ class Trainer:
                 write_atomic(self.run_dir / f"option{k}-end.pt", lambda f: shutil.copyfileobj(src, f))
         metrics = self.agent.end_option()
         self.logger.scalars(self.step, metrics, "train/")
+        # checkpoint.pt then holds the state after the end: a resume from it does not end the option (and log
+        # its rows at this step) a second time. Flushed after the save, so no crash between leaves both.
+        self.save()
         self.logger.flush()
 
     def run_eval(self) -> dict[str, Any]:
