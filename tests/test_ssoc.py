@@ -328,13 +328,21 @@ def test_two_options_end_to_end(tmp_path):
     assert res["episodes"] == 2 and all("option_fraction" in r for r in res["per_episode"])
 
 
+def two_option_config(**overrides) -> RunConfig:
+    """Two options on Drift, both ended by their stop rules within 500 steps: the resume and branch tests' run."""
+    base = dict(algo="ssoc", max_options=2, steps=500, lr=3e-3, alpha_min=0.01, option_max_steps=200,
+                learning_starts=30, bce_rollout_transitions=80, bce_steps=10)  # fmt: skip
+    return tiny_config(**{**base, **overrides})
+
+
+def scalars_without_wall_clock(run_dir) -> list[str]:
+    """scalars.csv's lines but the wall-clock seconds an option took (``..._seconds``)."""
+    return [row for row in (run_dir / "scalars.csv").read_text().splitlines() if "_seconds," not in row]
+
+
 @pytest.mark.parametrize("earlier_beta_td, anchor", [(False, 0.0), (True, 0.0), (True, 1.0)])
 def test_ssoc_resume_mid_option_is_exact(tmp_path, earlier_beta_td, anchor):
-    cfg = tiny_config(
-        algo="ssoc", max_options=2, steps=500, lr=3e-3, alpha_min=0.01, option_max_steps=200,
-        learning_starts=30, bce_rollout_transitions=80, bce_steps=10, checkpoint_every=20,
-        earlier_beta_td=earlier_beta_td, earlier_beta_anchor=anchor,
-    )  # fmt: skip
+    cfg = two_option_config(checkpoint_every=20, earlier_beta_td=earlier_beta_td, earlier_beta_anchor=anchor)
     full = Trainer(cfg, tmp_path / "full", progress=False)
     full.train()
     full.close()
@@ -353,8 +361,7 @@ def test_ssoc_resume_mid_option_is_exact(tmp_path, earlier_beta_td, anchor):
             assert torch.equal(x, y), k  # with earlier_beta_td, option 1's beta stepped on after its freeze
     # the logs too: train/ means (the window travels in the checkpoint), the option's end metrics, the evaluation;
     # all but the wall-clock seconds an option took
-    logs = [[row for row in (tmp_path / run / "scalars.csv").read_text().splitlines() if "_seconds," not in row]
-            for run in ("full", "cut")]  # fmt: skip
+    logs = [scalars_without_wall_clock(tmp_path / run) for run in ("full", "cut")]
     assert logs[0] == logs[1] and len(logs[0]) > 20
 
 
@@ -362,10 +369,7 @@ def test_a_resume_after_an_option_end_does_not_end_it_twice(tmp_path):
     """Killed after option 1's end and before the next scheduled checkpoint, a run resumes from the checkpoint
     written after the end (not the one before it): the end's refits and log rows are not repeated, and the resumed
     run's logs equal the uninterrupted run's."""
-    cfg = tiny_config(
-        algo="ssoc", max_options=2, steps=500, lr=3e-3, alpha_min=0.01, option_max_steps=200,
-        learning_starts=30, bce_rollout_transitions=80, bce_steps=10, checkpoint_every=1000,
-    )  # fmt: skip
+    cfg = two_option_config(checkpoint_every=1000)
     full = Trainer(cfg, tmp_path / "full", progress=False)
     full.train()
     full.close()
@@ -380,8 +384,7 @@ def test_a_resume_after_an_option_end_does_not_end_it_twice(tmp_path):
     assert resumed.agent.k == 2 and not resumed.agent.option_end_pending
     resumed.train()
     resumed.close()
-    logs = [[row for row in (tmp_path / run / "scalars.csv").read_text().splitlines() if "_seconds," not in row]
-            for run in ("full", "cut")]  # fmt: skip
+    logs = [scalars_without_wall_clock(tmp_path / run) for run in ("full", "cut")]
     assert logs[0] == logs[1]
     assert [h["option"] for h in resumed.agent.history] == [h["option"] for h in full.agent.history]
 
@@ -390,10 +393,7 @@ def test_option_end_checkpoint_branches_the_run_exactly(tmp_path):
     """option_end_checkpoints: option1-end.pt is the state at the episode where option 1's stop rule fired, before
     its refits (option 1 still in training, the end pending). A copy of the run with it as checkpoint.pt, resumed,
     replays the end's refits and the rest of the run bit for bit; with the field off no copy is kept."""
-    cfg = tiny_config(
-        algo="ssoc", max_options=2, steps=500, lr=3e-3, alpha_min=0.01, option_max_steps=200,
-        learning_starts=30, bce_rollout_transitions=80, bce_steps=10, checkpoint_every=50,
-    )  # fmt: skip
+    cfg = two_option_config(checkpoint_every=50)
     full = Trainer(cfg, tmp_path / "full", progress=False)
     full.train()
     full.close()
