@@ -82,7 +82,19 @@ def compare_rows(a: list[dict[str, str]], b: list[dict[str, str]]) -> dict:
             differing.append((key, ra, rb))
     first = {"a": differing[0][1], "b": differing[0][2]} if differing else None
     return {"rows_agreeing": agreeing, "rows_differing": len(differing),
-            "steps_differing": sorted({key[0] for key, _, _ in differing}), "first_difference": first}  # fmt: skip
+            "steps_differing": sorted({key[0] for key, _, _ in differing}), "first_difference": first,
+            "first_difference_text": describe(*differing[0]) if differing else None}  # fmt: skip
+
+
+def describe(key: tuple[int, str, int], ra: dict[str, str] | None, rb: dict[str, str] | None) -> str:
+    """One line for a differing row: where it is, and which columns differ (or which log lacks it)."""
+    step, what, nth = key
+    where = f"step {step}" + (f", {what}" if what else "") + (f" (its row {nth + 1})" if nth else "")
+    if ra is None or rb is None:
+        return f"{where}: only in {'b' if ra is None else 'a'}"
+    ua, ub = untimed(ra), untimed(rb)
+    cols = [c for c in dict.fromkeys([*ua, *ub]) if ua.get(c) != ub.get(c)]
+    return f"{where}: " + "; ".join(f"{c} {ua.get(c, '(none)')} vs {ub.get(c, '(none)')}" for c in cols)
 
 
 def last_step(episodes: list[dict[str, str]], scalars: list[dict[str, str]]) -> int:
@@ -121,7 +133,7 @@ def main() -> int:
         verdict = "none differs"
         if r["first_difference"] is not None:
             steps = ", ".join(map(str, r["steps_differing"][:10])) + (" ..." if len(r["steps_differing"]) > 10 else "")
-            verdict = f"{r['rows_differing']} differ, at steps {steps}; the first: {r['first_difference']}"
+            verdict = f"{r['rows_differing']} differ, at steps {steps}; the first: {r['first_difference_text']}"
         print(f"{name}.csv up to step {out['up_to_step']}: {r['rows_agreeing']} rows agree; {verdict}")
     print("same run" if out["same"] else "NOT the same run")
     if args.json:

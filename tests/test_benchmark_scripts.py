@@ -289,6 +289,8 @@ def test_same_run_check_tells_a_rerun_from_another_seed(tmp_path):
     assert res.returncode == 1 and out["episodes"]["first_difference"] is None
     assert out["scalars"]["rows_differing"] == 1 and out["scalars"]["steps_differing"] == [int(step)]
     assert out["scalars"]["rows_agreeing"] > 5
+    value = (copy / "scalars.csv").read_text().splitlines()[3].split(",")[2]
+    assert f"the first: step {step}, {tag}: value {value} vs 12345" in res.stdout, res.stdout
     n_rows = out["scalars"]["rows_agreeing"] + 1
     # a row missing in the middle is one difference, the rows after it still line up; a half-written last line
     # (a live run's) is not read
@@ -297,6 +299,7 @@ def test_same_run_check_tells_a_rerun_from_another_seed(tmp_path):
     res, out = check("copied", "edited")
     assert res.returncode == 1 and out["scalars"]["rows_differing"] == 1
     assert out["scalars"]["rows_agreeing"] == n_rows - 1
+    assert f"the first: step {step}, {tag}: only in a" in res.stdout, res.stdout
     (edited / "scalars.csv").write_text("step,tag,value\nnot-a-step,x,1\n")
     res, _ = check("copied", "edited")
     assert res.returncode == 2 and "not a run log" in res.stderr and res.stderr.count("\n") == 1
