@@ -120,10 +120,23 @@ def test_atomic_save_leaves_old_file_on_failure(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["ck.pt"]  # no temp file left behind
 
 
+class PickledThing:  # a class at module level, so torch.save can pickle it
+    pass
+
+
 def test_bad_checkpoints(tmp_path):
     (tmp_path / "garbage.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="unreadable"):
         load_checkpoint(tmp_path / "garbage.pt")
+    # each refusal is one line naming its cause, without torch's advice to load with weights_only=False
+    torch.save({"format": 1, "x": PickledThing()}, tmp_path / "pickled.pt")
+    save_atomic({"format": 1, "x": torch.ones(1000)}, tmp_path / "whole.pt")
+    (tmp_path / "cut.pt").write_bytes((tmp_path / "whole.pt").read_bytes()[:1500])
+    for name, cause in (("pickled.pt", r"holds a pickled object \(.*PickledThing\)"),
+                        ("cut.pt", "truncated or not a torch file")):  # fmt: skip
+        with pytest.raises(CheckpointError, match=cause) as err:
+            load_checkpoint(tmp_path / name)
+        assert "\n" not in str(err.value) and "weights_only" not in str(err.value) and "\x1b" not in str(err.value)
     torch.save({"a": torch.ones(1)}, tmp_path / "other.pt")
     with pytest.raises(CheckpointError, match="not an ssoc checkpoint"):
         load_checkpoint(tmp_path / "other.pt")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -54,6 +55,21 @@ def save_atomic(obj: Any, path: str | os.PathLike) -> None:
     write_atomic(path, lambda f: torch.save(obj, f))
 
 
+def unreadable_reason(e: Exception) -> str:
+    """Why torch.load refused a file, in one line. torch's own weights-only message runs to many lines and advises
+    ``weights_only=False``, which ssoc never does (it would run pickled code): keep only what names the cause."""
+    text = re.sub(r"\x1b\[[0-9;]*m", "", str(e))
+    found = re.search(r"Unsupported global: GLOBAL (\S+)", text)
+    if found:
+        return f"it holds a pickled object ({found.group(1)}), and ssoc loads only tensors and plain data"
+    found = re.search(r"WeightsUnpickler error:\s*(.+)", text)
+    if found:
+        return f"not a torch checkpoint ({found.group(1).strip()})"
+    if isinstance(e, OSError) or "PytorchStreamReader" in text or "zip archive" in text:
+        return f"truncated or not a torch file ({type(e).__name__}: {text.splitlines()[0] if text else ''})"
+    return f"{type(e).__name__}: {text.splitlines()[0] if text else ''}"
+
+
 def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = "cpu") -> dict:
     """Load a checkpoint written by :func:`save_atomic` (weights only: no pickled code is executed)."""
     path = Path(path)
@@ -62,7 +78,7 @@ def load_checkpoint(path: str | os.PathLike, map_location: str | torch.device = 
     try:
         obj = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as e:  # noqa: BLE001 - any unpickling error means an unreadable file
-        raise CheckpointError(f"unreadable checkpoint {path}: {type(e).__name__}: {str(e).splitlines()[0]}") from e
+        raise CheckpointError(f"unreadable checkpoint {path}: {unreadable_reason(e)}") from e
     if not isinstance(obj, dict) or "format" not in obj:
         raise CheckpointError(f"{path} is not an ssoc checkpoint")
     return obj
