@@ -222,3 +222,28 @@ def test_her_resume_with_a_larger_budget(tmp_path):
     longer.train()
     longer.close()
     assert longer.step == 400 and longer.agent.buffer.beta == 1.0
+
+
+def test_goal_spec_of_the_instruction_corridor_matches_the_env():
+    """The spec HER builds for the paper's instruction corridor reads the env's goal entry and info key, and its
+    reward rule gives what the env gives at every step, for every instruction and every goal driven to; the
+    relabelled reward at the goal reached is the env's success reward."""
+    from ssoc.envs.corridor.controller import CenterlineController
+    from ssoc.presets import build_config
+
+    env = gym.make("ssoc/CorridorInstruction-v0")
+    spec = goal_spec_from_config(build_config("corridor-instruction-her"), env.observation_space)
+    n = env.unwrapped.task.n_goals
+    assert spec.n_goals == n
+    for target in range(n):
+        for goal in range(n):
+            obs, info = env.reset(seed=0, options={"goal": target})
+            driver, done = CenterlineController(env, goal=goal), False
+            while not done:
+                assert spec.desired(obs) == target
+                obs, r, term, trunc, info = env.step(driver.act())
+                done = term or trunc
+                assert spec.reward(r, spec.achieved(info), target) == r, (target, goal, info)
+            assert spec.achieved(info) == goal and not info["collision"]
+            assert spec.reward(r, goal, goal) == 1.0 and info["success"] == (goal == target)
+    env.close()

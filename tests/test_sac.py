@@ -1,3 +1,4 @@
+import copy
 import math
 
 import gymnasium as gym
@@ -154,3 +155,48 @@ def test_sac_agent_evaluation_follows_eval_deterministic():
         agent = make_agent(cfg, obs_space, act_space)
         actions = {float(agent.act(obs, explore=False)[0]) for _ in range(5)}
         assert (len(actions) == 1) is deterministic
+
+
+def test_importance_weights_scale_the_critic_loss_and_td_errors_are_per_sample():
+    """Prioritized replay's weights enter the critic loss (a zero weight removes a transition's gradient), and
+    the learner returns each transition's |Q - y| (mean of the twin critics) for the new priorities. All the
+    transitions are terminal, so y = r: no sampled next action, and the hand computation is exact."""
+    torch.manual_seed(0)
+    learner = tiny(gym.spaces.Discrete(3))
+    twin = copy.deepcopy(learner)
+    before = copy.deepcopy(learner)
+    n = 8
+    full = {
+        "obs": {"obs": torch.randn(n, 3) * torch.tensor([[1.0]] * 4 + [[5.0]] * 4)},
+        "next_obs": {"obs": torch.randn(n, 3)},
+        "action": torch.tensor([0, 1, 2, 0, 1, 2, 0, 1]),
+        "reward": torch.linspace(-1.0, 1.0, n),
+        "terminated": torch.ones(n),
+        "weights": torch.tensor([1.0] * 4 + [0.0] * 4),
+        "extras": {},
+    }
+    half = {k: ({kk: vv[:4] for kk, vv in v.items()} if isinstance(v, dict) else v[:4]) for k, v in full.items()}
+    half["weights"] = torch.ones(4)
+
+    def critic_grads(agent: SACLearner, b: dict) -> tuple[list[torch.Tensor], dict]:
+        grads, step = [], agent.critic_opt.step
+
+        def record(*a, **kw):
+            params = [p for g in agent.critic_opt.param_groups for p in g["params"]]
+            grads.extend(torch.zeros_like(p) if p.grad is None else p.grad.clone() for p in params)
+            return step(*a, **kw)
+
+        agent.critic_opt.step = record
+        return grads, agent.update(b)
+
+    g_full, out = critic_grads(learner, full)
+    g_half, _ = critic_grads(twin, half)
+    assert len(g_full) == len(g_half) > 0
+    for a, b in zip(g_full, g_half, strict=True):  # loss over 8 with 4 weighted 0 = half the loss over those 4
+        torch.testing.assert_close(a, 0.5 * b, rtol=1e-5, atol=1e-7)
+    with torch.no_grad():
+        q1, q2 = before.critic(before.encoder(full["obs"]))
+        idx = full["action"].view(-1, 1)
+        q1, q2 = q1.gather(1, idx).squeeze(1), q2.gather(1, idx).squeeze(1)
+    r = full["reward"]
+    torch.testing.assert_close(out["td_error"], 0.5 * ((q1 - r).abs() + (q2 - r).abs()))
