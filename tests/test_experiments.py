@@ -106,6 +106,7 @@ def test_every_paper_experiment_is_defined():
         "corridor-3", "corridor-4", "corridor-color-3", "duckietown-2", "riverraid-2", "riverraid-3",
         "corridor-arrows", "corridor-instruction", "duckietown-arrows", "ablation-corridor-4", "ablation-duckietown",
         "corridor-rays-3", "corridor-rays-4", "corridor-color-rays-3", "corridor-arrows-rays",
+        "corridor-instruction-rays",
     }  # fmt: skip
     for e in EXPERIMENTS.values():
         assert len(e.arms) >= 2 and e.seeds == 5 and e.steps > 0

@@ -114,8 +114,26 @@ def test_goal_spec_from_config():
     assert (spec.success_reward, spec.wrong_goal_reward) == (1.0, -0.25)
     with pytest.raises(UserError, match="goal entry"):
         goal_spec_from_config(tiny_config(her_goal_key="instruction"), space)
-    with pytest.raises(UserError, match="Dict observation"):
+    with pytest.raises(UserError, match="goal in the observation.*her_goal_key=tail:N"):
         goal_spec_from_config(tiny_config(), gym.spaces.Box(-1, 1, (2,)))
+    flat = gym.spaces.Box(0, 1, (19,), np.float32)  # 16 rays, then a 3-goal one-hot
+    spec = goal_spec_from_config(tiny_config(her_goal_key="tail:3"), flat)
+    assert (spec.key, spec.n_goals) == (None, 3)
+    for key, bad in (("tail:3", gym.spaces.Box(0, 1, (3,))), ("tail:1", flat), ("tail:3", space)):
+        with pytest.raises(UserError, match=f"her_goal_key={key} needs a flat vector"):
+            goal_spec_from_config(tiny_config(her_goal_key=key), bad)
+
+
+def test_relabel_a_flat_vector_goal():
+    """With the goal as a flat vector's tail, relabelling rewrites only those entries, in a copy."""
+    spec = GoalSpec(key=None, n_goals=3)
+    o = [np.array([0.5, 0.25, 1, 0, 0], np.float32), np.array([0.75, 0.125, 1, 0, 0], np.float32)]
+    episode = [Step(o[0], np.zeros(1), -0.5, o[1], True, False, 2)]
+    (st,) = relabel_episode(episode, spec)
+    np.testing.assert_array_equal(st.obs, [0.5, 0.25, 0, 0, 1])
+    np.testing.assert_array_equal(st.next_obs, [0.75, 0.125, 0, 0, 1])
+    assert st.reward == 1.0 and spec.desired(o[0]) == 0
+    np.testing.assert_array_equal(o[0], [0.5, 0.25, 1, 0, 0])  # the original is untouched
 
 
 def her_agent(**kw) -> HERAgent:
@@ -247,3 +265,54 @@ def test_goal_spec_of_the_instruction_corridor_matches_the_env():
             assert spec.achieved(info) == goal and not info["collision"]
             assert spec.reward(r, goal, goal) == 1.0 and info["success"] == (goal == target)
     env.close()
+
+
+def test_her_on_the_rays_instruction_corridor_relabels_the_vector_tail():
+    """The rays preset's spec reads the instruction from the vector's tail; an episode driven to a wrong goal is
+    stored with a relabelled copy in which only the tail changed and the final transition is a success."""
+    from ssoc.envs.corridor.controller import CenterlineController
+    from ssoc.presets import build_config
+
+    cfg = replace(build_config("corridor-instruction-rays-her"), learning_starts=10**6, buffer_size=2000)
+    env = gym.make(cfg.env)
+    agent = HERAgent(env.observation_space, env.action_space, cfg)
+    assert (agent.goal_spec.key, agent.goal_spec.n_goals) == (None, 3)
+    obs, _ = env.reset(seed=0, options={"goal": 0})
+    agent.begin_episode(training=True)
+    driver, done, n = CenterlineController(env, goal=2), False, 0
+    while not done:
+        assert agent.goal_spec.desired(obs) == 0
+        action = driver.act()
+        nxt, r, term, trunc, info = env.step(action)
+        agent.observe(obs, action, r, nxt, term, trunc, info)
+        obs, done, n = nxt, term or trunc, n + 1
+    assert info["goal_reached"] == 2 and r == -0.5
+    assert len(agent.buffer) == 2 * n and agent.episode_info()["her_relabelled"] == 1.0
+    b = agent.buffer.sample(2 * n)  # equal priorities, stratified: every transition once
+    goals = np.argmax(b.obs[:, -3:], axis=1)
+    assert sorted(set(goals)) == [0, 2] and (goals == 2).sum() == n
+    assert sorted(b.reward[b.terminated.astype(bool)]) == [-0.5, 1.0]  # the copy's end is a success
+    env.close()
+
+
+@pytest.mark.parametrize(
+    "preset, algo", [("corridor-instruction-rays-her", "sac-her"), ("corridor-instruction-rays", "ssoc")]
+)
+def test_instruction_rays_presets_train(tmp_path, preset, algo):
+    """The two arms of the instruction comparison at rays cost: the pixel presets' task settings, tiny sizes."""
+    from ssoc.presets import DEFAULT_PRESET_FOR_ENV, build_config
+
+    tiny = dict(steps=160, learning_starts=40, batch_size=8, hidden=(16,), mlp_hidden=(16,), eval_every=0)
+    tiny.update(eval_episodes=1, checkpoint_every=160, log_every=80, threads=1, option_max_steps=80)
+    tiny.update(bce_rollout_transitions=60, bce_steps=5)
+    cfg = build_config(preset, tiny)
+    assert (cfg.env, cfg.algo, cfg.frame_stack, cfg.steps) == ("ssoc/CorridorInstructionRays-v0", algo, 0, 160)
+    pixel = build_config("corridor-instruction" if algo == "ssoc" else "corridor-instruction-her").to_dict()
+    rays = build_config(preset).to_dict()
+    vector_obs = {"env", "frame_stack", "encoder", "mlp_hidden", "eval_every", "her_goal_key"}
+    assert {k for k in rays if rays[k] != pixel[k]} <= vector_obs
+    assert DEFAULT_PRESET_FOR_ENV["ssoc/CorridorInstructionRays-v0"] == "corridor-instruction-rays"
+    trainer = Trainer(cfg, tmp_path / "run", progress=False)
+    trainer.train()
+    trainer.close()
+    assert trainer.step == 160 and (tmp_path / "run" / "checkpoint.pt").exists()

@@ -146,7 +146,8 @@ class RunConfig:
     soc_option_value: Literal["learned", "sampled"] = "learned"
     # SAC + HER + prioritized replay baseline (algo sac-her)
     her_relabel: bool = True  # False: SAC + prioritized replay only
-    her_goal_key: str = "auto"  # observation entry holding the goal one-hot; auto: "instruction" or "goal"
+    her_goal_key: str = "auto"  # observation entry holding the goal one-hot (auto: "instruction" or "goal"), or
+    # "tail:N": a flat vector's last N entries (range-finder corridors: instruction tail:3, arrows tail:2)
     her_info_key: str = "goal_reached"  # info entry naming the goal reached (None: no goal reached)
     her_success_reward: float | None = None  # None: env_kwargs["goal_reward"], else +1
     her_wrong_goal_reward: float | None = None  # None: env_kwargs["wrong_goal_reward"], else -0.5

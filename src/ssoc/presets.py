@@ -187,6 +187,23 @@ PRESETS: dict[str, dict[str, Any]] = {
     "corridor-rays": {**_CORRIDOR_RAYS},
     "corridor-rays-sac": {**_CORRIDOR_RAYS, "algo": "sac"},
     "corridor-rays-soc": {**_CORRIDOR_RAYS, "algo": "soc", "max_options": 3},
+    # The instruction task with range finders (the instruction one-hot ends the vector): the pixel presets'
+    # task settings, SSOC with 2 options and SAC + HER + PER, for the comparison at rays cost.
+    "corridor-instruction-rays": {
+        **_CORRIDOR_RAYS,
+        "env": "ssoc/CorridorInstructionRays-v0",
+        "t_min": 16,
+        "max_options": 2,
+        "goal_terminations": True,
+        "steps": 300_000,
+    },
+    "corridor-instruction-rays-her": {
+        **_CORRIDOR_RAYS,
+        "env": "ssoc/CorridorInstructionRays-v0",
+        "algo": "sac-her",
+        "her_goal_key": "tail:3",
+        "steps": 300_000,
+    },
     "corridor-rays-random": {**_CORRIDOR_RAYS_RANDOM},
     "corridor-rays-random-sac": {**_CORRIDOR_RAYS_RANDOM, "algo": "sac"},
     "corridor-rays-random-d5000": {**_CORRIDOR_RAYS_RANDOM, **_COMPOSING},
@@ -292,6 +309,7 @@ DEFAULT_PRESET_FOR_ENV = {
     "ssoc/CorridorInstruction-v0": "corridor-instruction",
     "ssoc/CorridorArrows-v0": "corridor-arrows",
     "ssoc/CorridorRays-v0": "corridor-rays",
+    "ssoc/CorridorInstructionRays-v0": "corridor-instruction-rays",
     "ssoc/RiverRaid-v0": "riverraid",
     "ssoc/Duckietown-v0": "duckietown",
     "ssoc/DuckietownArrows-v0": "duckietown-arrows",

@@ -5,7 +5,9 @@ SAC (:class:`ssoc.agents.sac.SACLearner`) learns from a proportional prioritized
 reached (Andrychowicz et al. 2017).
 
 Hindsight relabelling. The goal is a one-hot entry of a ``Dict`` observation (``"instruction"`` in
-``ssoc/CorridorInstruction-v0``, ``"goal"`` in ``ssoc/CorridorArrows-v0``); the environment reports the goal
+``ssoc/CorridorInstruction-v0``, ``"goal"`` in ``ssoc/CorridorArrows-v0``), or the last N entries of a flat
+vector (``her_goal_key="tail:N"``: ``"tail:3"`` for ``ssoc/CorridorInstructionRays-v0``, ``"tail:2"`` for
+``ssoc/CorridorArrowsRays-v0``: their range-finder vectors end in the goal one-hot); the environment reports the goal
 region an episode ended in as ``info["goal_reached"]`` (an int, or None). Goals are discrete and are reached
 only when an episode ends, so HER's "final" strategy is the only one that adds information: transitions are
 staged per episode and, when the episode ends, committed to the replay buffer together with a relabelled
@@ -37,6 +39,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -58,7 +61,8 @@ class GoalSpec:
     """Where the goal lives and how rewards depend on it.
 
     Args:
-        key: observation entry holding the goal as a one-hot vector.
+        key: observation entry holding the goal as a one-hot vector; None: the observation is a flat vector whose
+            last ``n_goals`` entries are that one-hot.
         n_goals: length of that vector.
         info_key: ``info`` entry naming the goal reached at this step (an int, or None).
         success_reward: reward for reaching the desired goal.
@@ -66,7 +70,7 @@ class GoalSpec:
         reward_fn: optional ``(reward, achieved, goal) -> reward`` replacing :meth:`reward`'s rule.
     """
 
-    key: str
+    key: str | None
     n_goals: int
     info_key: str = "goal_reached"
     success_reward: float = 1.0
@@ -77,8 +81,19 @@ class GoalSpec:
         g = info.get(self.info_key)
         return None if g is None else int(g)
 
-    def desired(self, obs: Mapping[str, Any]) -> int:
-        return int(np.argmax(obs[self.key]))
+    def goal_entry(self, obs: Any) -> np.ndarray:
+        return np.asarray(obs[self.key] if self.key is not None else obs[-self.n_goals :])
+
+    def desired(self, obs: Any) -> int:
+        return int(np.argmax(self.goal_entry(obs)))
+
+    def with_goal(self, obs: Any, goal: np.ndarray) -> Any:
+        """``obs`` with its goal entry replaced by ``goal`` (a new object; ``obs`` is left as it is)."""
+        if self.key is not None:
+            return {**obs, self.key: goal}
+        out = np.array(obs, copy=True)
+        out[-self.n_goals :] = goal
+        return out
 
     def encode(self, goal: int) -> np.ndarray:
         v = np.zeros(self.n_goals, dtype=np.float32)
@@ -96,17 +111,30 @@ class GoalSpec:
 
 def goal_spec_from_config(cfg: RunConfig, observation_space: gym.Space) -> GoalSpec:
     """The :class:`GoalSpec` of a run: ``her_*`` fields, rewards defaulting to the env's ``env_kwargs``."""
-    if not isinstance(observation_space, gym.spaces.Dict):
-        raise UserError(f"sac-her needs a Dict observation with a goal entry, {cfg.env} gives {observation_space}")
-    keys = GOAL_KEYS if cfg.her_goal_key == "auto" else (cfg.her_goal_key,)
-    key = next((k for k in keys if k in observation_space.spaces), None)
-    if key is None:
-        raise UserError(f"no goal entry {' or '.join(keys)} in the observation of {cfg.env}: set her_goal_key")
+    tail = re.fullmatch(r"tail:(\d+)", cfg.her_goal_key)
+    if tail:
+        n_goals = int(tail.group(1))
+        flat = isinstance(observation_space, gym.spaces.Box) and len(observation_space.shape) == 1
+        if not flat or not 2 <= n_goals < observation_space.shape[0]:
+            raise UserError(
+                f"her_goal_key={cfg.her_goal_key} needs a flat vector observation longer than {n_goals} and at least"
+                f" 2 goals; {cfg.env} gives {observation_space}"
+            )
+        key = None
+    else:
+        if not isinstance(observation_space, gym.spaces.Dict):
+            hint = " (a flat vector ending in the goal one-hot: set her_goal_key=tail:N)"
+            raise UserError(f"sac-her needs the goal in the observation, {cfg.env} gives {observation_space}{hint}")
+        keys = GOAL_KEYS if cfg.her_goal_key == "auto" else (cfg.her_goal_key,)
+        key = next((k for k in keys if k in observation_space.spaces), None)
+        if key is None:
+            raise UserError(f"no goal entry {' or '.join(keys)} in the observation of {cfg.env}: set her_goal_key")
+        n_goals = int(np.prod(observation_space[key].shape))
     success = cfg.her_success_reward
     wrong = cfg.her_wrong_goal_reward
     return GoalSpec(
         key=key,
-        n_goals=int(np.prod(observation_space[key].shape)),
+        n_goals=n_goals,
         info_key=cfg.her_info_key,
         success_reward=float(cfg.env_kwargs.get("goal_reward", 1.0) if success is None else success),
         wrong_goal_reward=float(cfg.env_kwargs.get("wrong_goal_reward", -0.5) if wrong is None else wrong),
@@ -135,8 +163,8 @@ def relabel_episode(episode: list[Step], spec: GoalSpec) -> list[Step]:
     g = spec.encode(goal)
     return [
         st._replace(
-            obs={**st.obs, spec.key: g},
-            next_obs={**st.next_obs, spec.key: g},
+            obs=spec.with_goal(st.obs, g),
+            next_obs=spec.with_goal(st.next_obs, g),
             reward=spec.reward(st.reward, st.achieved, goal),
         )
         for st in episode

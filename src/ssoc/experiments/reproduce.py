@@ -53,8 +53,7 @@ EXPERIMENTS: dict[str, Experiment] = {
             extra_metrics=("success",),
         ),
         # The same comparisons on the range-finder corridors (ssoc/Corridor*Rays-v0): not in the paper, minutes per
-        # run. The instruction task has no rays version here: its SAC + HER arm relabels the goal entry of a Dict
-        # observation, and the rays observation appends the one-hot to one flat vector.
+        # run. On the instruction task the SAC + HER arm relabels the flat vector's tail (her_goal_key="tail:3").
         Experiment(
             "corridor-rays-3", "(rays) Fig. navigation_3", "As corridor-3, with range finders instead of pixels",
             (Arm("ssoc", "ssoc", "corridor-rays"), Arm("sac", "sac", "corridor-rays-sac"),
@@ -75,6 +74,13 @@ EXPERIMENTS: dict[str, Experiment] = {
             "corridor-arrows-rays", "(rays) Fig. arrow_env", "As corridor-arrows, range finders + goal one-hot",
             (_rays(Arm("ssoc", "ssoc", "corridor-arrows"), "ssoc/CorridorArrowsRays-v0"),
              _rays(_sac("corridor-arrows"), "ssoc/CorridorArrowsRays-v0")), 100_000,
+            extra_metrics=("success", "episode_return"),
+        ),
+        Experiment(
+            "corridor-instruction-rays", "(rays) Fig. goal_navigation_plot",
+            "As corridor-instruction, range finders + instruction one-hot",
+            (Arm("ssoc", "ssoc", "corridor-instruction-rays"),
+             Arm("sac-her", "sac-her", "corridor-instruction-rays-her")), 100_000,
             extra_metrics=("success", "episode_return"),
         ),
         Experiment(
