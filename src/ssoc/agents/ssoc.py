@@ -268,7 +268,9 @@ def labelled_buffer(
     return buf
 
 
-def balanced_indices(labels: np.ndarray, batch_size: int, rng: np.random.Generator, threshold: float = 0.5):
+def balanced_indices(
+    labels: np.ndarray, batch_size: int, rng: np.random.Generator, threshold: float = 0.5
+) -> np.ndarray:
     """Indices with (as near as possible) equal numbers of likely-termination (y >= threshold) and
     non-termination states, sampled with replacement."""
     pos = np.flatnonzero(labels >= threshold)
