@@ -4,6 +4,7 @@ import json
 import numpy as np
 import pytest
 
+from ssoc.errors import UserError
 from ssoc.experiments.plot import mean_and_band, on_grid, plot_runs, trailing_mean
 from ssoc.experiments.reproduce import EXPERIMENTS
 from ssoc.experiments.sweep import Arm, execute, plan_sweep, run_state, summarize
@@ -70,6 +71,11 @@ def test_sweep_schedules_skips_and_resumes(tmp_path):
     assert run_state(longer[0].run_dir, 160) == "partial"
     assert execute(longer, "local")[0]["state"] == "resumed"
     assert json.loads((longer[0].run_dir / "summary.json").read_text())["steps"] == 160
+    # a run in place made with other settings is refused, not skipped or resumed as if it were this sweep's
+    with pytest.raises(UserError, match=r"sac/seed0 holds a run with other settings: gamma 0.99 \(asked 0.5\)"):
+        plan_sweep(arms()[:1], [0], tmp_path, {"gamma": 0.5})
+    with pytest.raises(UserError, match=r"lr 0.0003 \(asked 0.001\)"):
+        plan_sweep(arms()[:1], [0], tmp_path, {"lr": 1e-3})  # resumable, but it changes what is learned
     # plots over the sweep: one curve per arm, CSV beside the PNG
     res = plot_runs([tmp_path], "episode_length", tmp_path / "len.png", window=3, label_by="dir", points=20)
     assert set(res) == {"sac", "sac-small-lr"}

@@ -103,9 +103,34 @@ def plan_sweep(
     for arm in arms:
         ov = {**arm.overrides, **(overrides or {})}
         for seed in seeds:
-            build_config(arm.preset, {**ov, "algo": arm.algo, "seed": seed})  # raises on bad input
-            specs.append(RunSpec(arm.label, arm.algo, seed, arm.preset, str(Path(out) / arm.label / f"seed{seed}"), ov))
+            cfg = build_config(arm.preset, {**ov, "algo": arm.algo, "seed": seed})  # raises on bad input
+            run_dir = Path(out) / arm.label / f"seed{seed}"
+            check_existing_run(run_dir, cfg)
+            specs.append(RunSpec(arm.label, arm.algo, seed, arm.preset, str(run_dir), ov))
     return specs
+
+
+# Fields in which a run already in a sweep's folder may differ from the sweep's config: the budget (a longer
+# sweep resumes it) and settings that change neither what is learned nor what is reported.
+SWEEP_FREE_FIELDS = ("steps", "device", "threads", "eval_every", "checkpoint_every", "log_every", "video_fps",
+                     "option_end_checkpoints")  # fmt: skip
+
+
+def check_existing_run(run_dir: Path, cfg: Any) -> None:
+    """A run directory already in place must hold a run of the config asked for: a sweep skips or resumes it, so
+    a run made with other settings would stand in the summary for this one (only :data:`SWEEP_FREE_FIELDS` may
+    differ)."""
+    from ssoc.trainer import load_run_config
+
+    if not (run_dir / "config.json").is_file():
+        return
+    stored = load_run_config(run_dir, warn=False).to_dict()
+    wanted = cfg.to_dict()
+    differ = sorted(k for k in wanted if k not in SWEEP_FREE_FIELDS and stored.get(k) != wanted[k])
+    if differ:
+        shown = ", ".join(f"{k} {stored.get(k)!r} (asked {wanted[k]!r})" for k in differ[:4])
+        more = f" and {len(differ) - 4} more" if len(differ) > 4 else ""
+        raise UserError(f"{run_dir} holds a run with other settings: {shown}{more}; use another --out or remove it")
 
 
 def execute(
