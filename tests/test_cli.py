@@ -147,6 +147,12 @@ def test_demo_again_resumes_with_its_own_config(tmp_path, capsys):
         (["--preset", "pendulum", "--set", "batch_size=512", "--set", "buffer_size=100"], "larger than buffer_size"),
         (["--preset", "pendulum", "--seed", "-1"], "bad value for seed: -1"),
         (["--preset", "pendulum", "--device", "gpu"], "bad value for device: 'gpu' (allowed: cpu | cuda | cuda:N)"),
+        (["--preset", "pendulum", "--set", 'hidden=["a"]'], "expected a list of integers"),
+        (["--preset", "pendulum", "--set", "hidden=[1.5]"], "bad value for hidden: [1.5]"),  # not silently 1
+        (["--preset", "pendulum", "--set", "batch_size=1e400"], "bad value for batch_size: '1e400'"),
+        (["--preset", "corridor-rays-sac", "--set", 'env_kwargs={"bogus": 1}'], "refuses env_kwargs {'bogus': 1}"),
+        (["--preset", "corridor-rays-sac", "--set", 'env_kwargs={"layout": "nope"}'], "unknown layout 'nope'"),
+        (["--preset", "corridor-rays-sac", "--set", "encoder=image", "--set", "frame_stack=4"], "set encoder=mlp"),
     ],
 )
 def test_bad_settings_exit_2_with_one_line_before_anything_is_written(tmp_path, capsys, args, message):
@@ -287,7 +293,9 @@ def test_resume_refuses_bad_or_unresumable_settings_and_leaves_the_run_alone(tmp
         (["--set", "lr=-1"], "bad value for lr: -1.0 (allowed: > 0)"),
         (["--set", "lr=fast"], "bad value for lr: 'fast'"),
         (["--set", "eval_every=10", "--set", "eval_episodes=0"], "eval_every 10 needs eval_episodes >= 1"),
-        (["--seed", "1"], "--env, --algo, --preset and --seed cannot change"),
+        (["--seed", "1"], "--env, --algo, --preset, --seed and --out cannot be given"),
+        (["--out", str(tmp_path / "elsewhere")], "--seed and --out cannot be given"),  # not silently ignored
+        (["--steps", "10"], "is at step 30: a budget of 10 steps is below it"),
     ]
     for args, message in cases:
         capsys.readouterr()

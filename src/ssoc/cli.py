@@ -235,10 +235,10 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     # The config is built and validated (ssoc.config.FIELD_RULES) before the Trainer makes an env or a run dir.
     if args.resume is not None:
-        if args.env or args.algo or args.preset or args.seed is not None:
+        if args.env or args.algo or args.preset or args.seed is not None or args.out is not None:
             raise UserError(
-                "--resume takes the run's own config.json: --env, --algo, --preset and --seed cannot change "
-                "(--set changes the resumable fields, see `ssoc presets --fields`)"
+                "--resume continues the run in its own folder with its own config.json: --env, --algo, --preset, "
+                "--seed and --out cannot be given (--set changes the resumable fields, see `ssoc presets --fields`)"
             )
         cfg = load_run_config(args.resume)
         changes: dict = {} if args.steps is None else {"steps": _steps(args.steps)}

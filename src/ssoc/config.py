@@ -538,7 +538,7 @@ def _coerce(name: str, value: Any) -> Any:
                 raise ValueError(s)
             if base is int:
                 f = float(s)
-                if f != int(f):
+                if not f.is_integer():  # 2.5, inf, nan (and 1e400, which float() reads as inf)
                     raise ValueError(s)
                 return int(f)
             if base is float:
@@ -555,8 +555,12 @@ def _coerce(name: str, value: Any) -> Any:
         raise ConfigError(f"{name} cannot be None")
     origin = typing.get_origin(base)
     if origin is tuple:
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"bad value for {name}: {value!r} (expected a list)")
+
+        def integer(v: Any) -> bool:
+            return isinstance(v, int | float) and not isinstance(v, bool) and float(v).is_integer()
+
+        if not isinstance(value, list | tuple) or not all(integer(v) for v in value):
+            raise ConfigError(f"bad value for {name}: {value!r} (expected a list of integers)")
         return tuple(int(v) for v in value)
     if origin is dict:
         if not isinstance(value, dict):
@@ -567,7 +571,7 @@ def _coerce(name: str, value: Any) -> Any:
             raise ConfigError(f"bad value for {name}: {value!r} (expected true/false)")
         return value
     if base is int:
-        if isinstance(value, bool) or not float(value).is_integer():
+        if isinstance(value, bool) or not isinstance(value, int | float) or not float(value).is_integer():
             raise ConfigError(f"bad value for {name}: {value!r} (expected an integer)")
         return int(value)
     if base is float:

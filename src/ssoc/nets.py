@@ -30,6 +30,8 @@ import torch.nn.functional as F
 from torch import nn
 from torch.optim.optimizer import register_optimizer_step_post_hook
 
+from ssoc.errors import UserError
+
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 IMAGE_KEY = "image"
 
@@ -370,7 +372,10 @@ def _is_frames(space: gym.Space) -> bool:
 
 def _frames_shape(space: gym.Space) -> tuple[int, int, int, int]:
     if not _is_frames(space):
-        raise ValueError(f"image encoders need stacked uint8 frames (K, H, W, C), got {space}")
+        raise UserError(
+            f"image encoders need stacked uint8 frames (K, H, W, C), got {space}: set encoder=mlp (or auto) for "
+            "vector observations, and frame_stack >= 1 for images"
+        )
     return tuple(int(d) for d in space.shape)  # type: ignore[return-value]
 
 

@@ -332,6 +332,8 @@ class Trainer:
             if resume:
                 self._lock.acquire()  # before the checkpoint is read: another live process may be replacing it
                 self._load(load_checkpoint(self.ckpt_path, cfg.device))
+                if cfg.steps < self.step:
+                    raise UserError(f"{self.run_dir} is at step {self.step}: a budget of {cfg.steps} steps is below it")
                 resume_step = self.step
                 self._record_resume()
             else:

@@ -40,6 +40,11 @@ def make_env(
         raise UnknownEnvError(
             f"unknown environment {env_id!r} ({type(e).__name__}); ssoc ids: {', '.join(known)}"
         ) from e
+    except (TypeError, ValueError) as e:
+        if isinstance(e, UserError) or not env_kwargs:
+            raise  # without env_kwargs a TypeError is a bug, not bad input: keep its traceback
+        first = str(e).splitlines()[0] if str(e) else ""
+        raise UserError(f"{env_id} refuses env_kwargs {env_kwargs}: {type(e).__name__}: {first}") from e
     if frame_stack and frame_stack > 0 and is_image_space(env.observation_space):
         from ssoc.envs.wrappers import FrameStack
 
