@@ -328,3 +328,53 @@ def test_train_into_a_run_directory_in_use_exits_2_with_one_line(tmp_path, capsy
         lock.release()
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "is in use by another training process" in err[0], err
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["sweep", "--env", "ssoc/CorridorRays-v0", "--algos", "sac", "--seeds", "0"], "--seeds must be >= 1, got 0"),
+        (["sweep", "--env", "ssoc/CorridorRays-v0", "--algos", "sac", "--jobs", "0"], "--jobs must be >= 1, got 0"),
+        (["reproduce", "corridor-rays-3", "--gpus-per-run", "-1"], "--gpus-per-run must be >= 0, got -1"),
+        (["plot", "RUNS", "--window", "0"], "--window must be >= 1, got 0"),
+        (["plot", "RUNS", "--out", "OUT/curves.txt"], "the figure must end in .png, .pdf or .svg"),
+        (["eval", "RUNS", "--video", "OUT/v.txt"], "the video must end in .mp4 or .gif"),
+    ],
+)
+def test_sweep_plot_and_eval_refuse_bad_numbers_and_names_before_writing(tmp_path, capsys, argv, message):
+    """Refused in one line with exit 2 before any run is planned, trained or evaluated, and nothing is written."""
+    out = tmp_path / "out"
+    argv = [str(tmp_path) if a == "RUNS" else a.replace("OUT", str(out)) for a in argv]
+    if argv[0] in ("sweep", "reproduce"):
+        argv += ["--out", str(out), "--dry-run"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not out.exists()
+
+
+def test_version_and_the_rays_presets_of_every_task(capsys):
+    from ssoc.presets import DEFAULT_PRESET_FOR_ENV, build_config
+
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.startswith("ssoc ")
+    for task, env in (
+        ("corridor-color", "ssoc/CorridorColorRays-v0"),
+        ("corridor-arrows", "ssoc/CorridorArrowsRays-v0"),
+    ):
+        pixels, rays = build_config(task).to_dict(), build_config(DEFAULT_PRESET_FOR_ENV[env]).to_dict()
+        assert rays["env"] == env and (rays["frame_stack"], rays["encoder"]) == (0, "mlp")
+        assert {k for k in rays if rays[k] != pixels[k]} <= {
+            "env",
+            "frame_stack",
+            "encoder",
+            "mlp_hidden",
+            "eval_every",
+        }
+
+
+def test_train_without_a_preset_for_its_env_warns(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--env", "ssoc/Drift-v0", "--algo", "sac", "--out", str(out), *TINY, "--steps", "20"]) == 0
+    assert "warning: no preset for ssoc/Drift-v0: the config defaults apply" in capsys.readouterr().err

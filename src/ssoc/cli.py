@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -46,10 +47,16 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
 
 def _add_eval(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluate a trained run", description="Evaluate the policy of a run directory.")
-    p.add_argument("run_dir", type=Path)
-    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("run_dir", type=Path, help="a run directory (config.json and checkpoint.pt)")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=10,
+        help="evaluation episodes, each with its fixed seed (default 10); the results replace RUN_DIR/eval.json "
+        "(or the --actions / --start-jitter file named below)",
+    )
     p.add_argument("--video", type=Path, help="write a video (.mp4 or .gif) of the first episode")
-    p.add_argument("--device", help="cpu | cuda")
+    p.add_argument("--device", help="cpu | cuda | cuda:N (default: the run's)")
     p.add_argument(
         "--actions",
         choices=("config", "mean", "sample"),
@@ -77,6 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ssoc", description="Sequential Soft Option Critic: train, evaluate and reproduce the paper."
     )
+    parser.add_argument("--version", action="version", version=f"ssoc {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_train(sub)
     _add_eval(sub)
@@ -87,10 +95,15 @@ def build_parser() -> argparse.ArgumentParser:
         "paper's alpha_min stop rule), evaluate it, write a 3D video with the acting option marked and the option "
         "map into the run directory. --preset demo-pixels runs the pixel corridor instead.",
     )
-    p.add_argument("--out", type=Path, default=Path("runs/demo"))
-    p.add_argument("--preset", default="demo")
-    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/demo"),
+        help="run directory (default runs/demo); a demo run already there resumes or is evaluated again",
+    )
+    p.add_argument("--preset", default="demo", help="demo (default: the rays corridor) or demo-pixels")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override a preset field")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p = sub.add_parser("presets", help="list presets and their values", description="List the presets.")
     p.add_argument("name", nargs="?", help="show one preset in full (all fields)")
     p.add_argument("--fields", action="store_true", help="list every config field, its default and allowed values")
@@ -100,10 +113,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_backend_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--seeds", type=int, help="number of seeds (0..N-1)")
-    p.add_argument("--steps", type=float, help="environment steps per run")
+    p.add_argument("--seeds", type=int, help="number of seeds, 0..N-1 (default 5; reproduce: the experiment's)")
+    p.add_argument("--steps", type=float, help="environment steps per run (default: the preset's or experiment's)")
     p.add_argument("--jobs", type=int, default=1, help="runs in parallel (local backend; 1 torch thread each)")
-    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--backend", choices=["local", "ray"], default="local", help="local processes (default) or Ray")
     p.add_argument("--address", help="Ray cluster address (ray backend; default: start a local instance)")
     p.add_argument("--gpus-per-run", type=float, default=0.0, help="GPU share per run (ray backend)")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override a field in every run")
@@ -120,7 +133,7 @@ def _add_experiment_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--env", required=True, help="environment id")
     p.add_argument("--algos", required=True, help="comma-separated algorithms, e.g. ssoc,sac,soc")
     p.add_argument("--preset", help="preset for every algorithm (default: the env's own)")
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, required=True, help="the sweep's folder: OUT/<algo>/seed<N>, OUT/summary.md")
     _add_backend_args(p)
     p = sub.add_parser(
         "plot",
@@ -130,8 +143,10 @@ def _add_experiment_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("runs", nargs="+", type=Path, help="run directories or folders holding them")
     p.add_argument("--metric", default="episode_length", help="episode_length | episode_return | success | eval_*")
-    p.add_argument("--out", type=Path, default=Path("curves.png"))
-    p.add_argument("--window", type=int, default=20, help="trailing mean over this many episodes")
+    p.add_argument(
+        "--out", type=Path, default=Path("curves.png"), help="figure (.png, .pdf or .svg; default ./curves.png)"
+    )
+    p.add_argument("--window", type=int, default=20, help="trailing mean over this many episodes (default 20)")
     p.add_argument("--label-by", choices=["algo", "dir"], default="algo", help="curve label: algorithm or folder")
     p = sub.add_parser(
         "reproduce",
@@ -140,8 +155,41 @@ def _add_experiment_commands(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("name", nargs="?", help="experiment name")
     p.add_argument("--list", action="store_true", help="list the experiments")
-    p.add_argument("--out", type=Path, default=Path("runs/reproduce"))
+    p.add_argument(
+        "--out", type=Path, default=Path("runs/reproduce"), help="runs go to OUT/NAME (default runs/reproduce)"
+    )
     _add_backend_args(p)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ssoc")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def _check_backend_args(args: argparse.Namespace) -> None:
+    """The sweep's numbers, before anything is planned or written."""
+    if args.seeds is not None and args.seeds < 1:
+        raise UserError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.jobs < 1:
+        raise UserError(f"--jobs must be >= 1, got {args.jobs}")
+    if not (math.isfinite(args.gpus_per_run) and args.gpus_per_run >= 0):
+        raise UserError(f"--gpus-per-run must be >= 0, got {args.gpus_per_run:g}")
+
+
+def _warn_without_preset(preset: str | None, env: str | None) -> None:
+    """A registered env without a preset of its own trains with the config's defaults: say so (an unknown env
+    is refused later, in one line)."""
+    import gymnasium as gym
+
+    import ssoc  # noqa: F401 - registers the ssoc/ ids
+
+    if preset is None and env in gym.registry:
+        print(f"warning: no preset for {env}: the config defaults apply (the paper's Table I, pixel corridor); "
+              "--preset picks another", file=sys.stderr)  # fmt: skip
 
 
 def _steps(value: float) -> int:
@@ -167,8 +215,6 @@ def _run_sweep(specs: list, args: argparse.Namespace, out: Path) -> list:
         print(f"{s.label:>18s} seed {s.seed}: {run_state(s.run_dir, s.overrides.get('steps')):8s} {s.run_dir}")
     if args.dry_run:
         return []
-    if args.jobs < 1:
-        raise UserError("--jobs must be >= 1")
     execute(specs, args.backend, args.jobs, args.address, args.gpus_per_run)
     rows = summarize(specs, out)
     print(format_table(rows))
@@ -182,7 +228,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     algos = [a.strip() for a in args.algos.split(",") if a.strip()]
     if not algos:
         raise UserError("--algos needs at least one algorithm")
+    _check_backend_args(args)
     preset = args.preset or DEFAULT_PRESET_FOR_ENV.get(args.env)
+    _warn_without_preset(preset, args.env)
     arms = [Arm(a, a, preset, {"env": args.env}) for a in algos]
     specs = plan_sweep(arms, list(range(args.seeds or 5)), args.out, _backend_overrides(args))
     _run_sweep(specs, args, args.out)
@@ -194,6 +242,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     from ssoc.experiments.plot import plot_runs
 
+    if args.window < 1:
+        raise UserError(f"--window must be >= 1, got {args.window}")
+    if args.out.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise UserError(f"--out {args.out}: the figure must end in .png, .pdf or .svg")
     res = plot_runs(args.runs, args.metric, args.out, args.window, args.label_by)
     for label, d in res.items():
         j = int(np.flatnonzero(~np.isnan(d["mean"]))[-1])  # the curve's end (shorter arms end early)
@@ -212,11 +264,14 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
     if args.list or not args.name:
         for e in EXPERIMENTS.values():
-            arms = ", ".join(f"{a.label}[{a.preset}]" for a in e.arms)
+            arms = ", ".join(
+                f"{a.label}[{a.preset}" + "".join(f" {k}={v}" for k, v in a.overrides.items()) + "]" for a in e.arms
+            )
             print(f"{e.name:22s} {e.figure:26s} {e.seeds} seeds x {e.steps} steps: {arms}")
             print(f"{'':22s} claim: {e.claim}")
         return 0
     exp = get_experiment(args.name)
+    _check_backend_args(args)
     out = args.out / exp.name
     ov = {"steps": exp.steps, **_backend_overrides(args)}
     specs = plan_sweep(list(exp.arms), list(range(args.seeds or exp.seeds)), out, ov)
@@ -250,6 +305,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         out = args.resume
     else:
         preset = args.preset or DEFAULT_PRESET_FOR_ENV.get(args.env or "ssoc/Corridor-v0")
+        _warn_without_preset(preset, args.env)
         overrides: dict = {}
         for key in ("env", "algo", "seed", "device"):
             if getattr(args, key) is not None:
@@ -284,6 +340,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     if args.episodes < 1:
         raise UserError("--episodes must be >= 1")
+    if args.video is not None and args.video.suffix.lower() not in (".mp4", ".gif"):
+        raise UserError(f"--video {args.video}: the video must end in .mp4 or .gif")
     check_start_jitter(args.start_jitter)  # before loading anything: the env would refuse it only in evaluate()
     deterministic = {"config": None, "mean": True, "sample": False}[args.actions]
     cfg, agent, env = load_agent(args.run_dir, args.device, eval_deterministic=deterministic)
@@ -405,8 +463,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ssoc {args.command}: error: {e}", file=sys.stderr)
         return 3
     except TrainingStopped as e:
-        print(f"ssoc {args.command}: {e}; continue with `ssoc train --resume RUN_DIR`", file=sys.stderr)
+        run = getattr(args, "resume", None) or getattr(args, "out", None) or "RUN_DIR"
+        print(f"ssoc {args.command}: {e}; continue with `ssoc train --resume {run}`", file=sys.stderr)
         return 143
+    except BrokenPipeError:  # `ssoc presets | head`: the reader has gone; end quietly, as a SIGPIPE'd tool would
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except KeyboardInterrupt:
         print(
             "interrupted: the last checkpoint stands; continue with `ssoc train --resume RUN_DIR`",

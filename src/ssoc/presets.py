@@ -303,6 +303,10 @@ PRESETS: dict[str, dict[str, Any]] = {
     },
 }
 
+# The colour and arrow tasks with range finders: their pixel presets with the rays corridor's vector settings.
+for _task, _env in (("corridor-color", "ssoc/CorridorColorRays-v0"), ("corridor-arrows", "ssoc/CorridorArrowsRays-v0")):
+    PRESETS[f"{_task}-rays"] = {**PRESETS[_task], **CORRIDOR_RAYS_OVERRIDES, "env": _env}
+
 DEFAULT_PRESET_FOR_ENV = {
     "ssoc/Corridor-v0": "corridor",
     "ssoc/CorridorColor-v0": "corridor-color",
@@ -310,6 +314,8 @@ DEFAULT_PRESET_FOR_ENV = {
     "ssoc/CorridorArrows-v0": "corridor-arrows",
     "ssoc/CorridorRays-v0": "corridor-rays",
     "ssoc/CorridorInstructionRays-v0": "corridor-instruction-rays",
+    "ssoc/CorridorColorRays-v0": "corridor-color-rays",
+    "ssoc/CorridorArrowsRays-v0": "corridor-arrows-rays",
     "ssoc/RiverRaid-v0": "riverraid",
     "ssoc/Duckietown-v0": "duckietown",
     "ssoc/DuckietownArrows-v0": "duckietown-arrows",

@@ -11,7 +11,6 @@ from dataclasses import dataclass, field
 
 from ssoc.errors import UserError
 from ssoc.experiments.sweep import Arm
-from ssoc.presets import CORRIDOR_RAYS_OVERRIDES
 
 
 @dataclass(frozen=True)
@@ -28,11 +27,6 @@ class Experiment:
 
 def _sac(preset: str, algo: str = "sac") -> Arm:
     return Arm(algo, algo, preset)
-
-
-def _rays(arm: Arm, env: str) -> Arm:
-    """``arm`` on the range-finder version ``env`` of its corridor (vector observations, MLP encoder)."""
-    return Arm(arm.label, arm.algo, arm.preset, {**CORRIDOR_RAYS_OVERRIDES, **arm.overrides, "env": env})
 
 
 EXPERIMENTS: dict[str, Experiment] = {
@@ -66,14 +60,12 @@ EXPERIMENTS: dict[str, Experiment] = {
         ),
         Experiment(
             "corridor-color-rays-3", "(rays) Fig. navigation_4", "As corridor-color-3, range finders + cue colours",
-            (_rays(Arm("ssoc", "ssoc", "corridor-color"), "ssoc/CorridorColorRays-v0"),
-             _rays(_sac("corridor-color"), "ssoc/CorridorColorRays-v0")), 100_000,
+            (Arm("ssoc", "ssoc", "corridor-color-rays"), _sac("corridor-color-rays")), 100_000,
             extra_metrics=("success",),
         ),
         Experiment(
             "corridor-arrows-rays", "(rays) Fig. arrow_env", "As corridor-arrows, range finders + goal one-hot",
-            (_rays(Arm("ssoc", "ssoc", "corridor-arrows"), "ssoc/CorridorArrowsRays-v0"),
-             _rays(_sac("corridor-arrows"), "ssoc/CorridorArrowsRays-v0")), 100_000,
+            (Arm("ssoc", "ssoc", "corridor-arrows-rays"), _sac("corridor-arrows-rays")), 100_000,
             extra_metrics=("success", "episode_return"),
         ),
         Experiment(
