@@ -120,10 +120,12 @@ def test_demo_again_resumes_with_its_own_config(tmp_path, capsys):
     assert main(["demo", "--out", str(out), "--no-progress", *small]) == 0
     assert main(["demo", "--out", str(out), "--no-progress"]) == 0  # not the demo preset's full budget
     info = json.loads((out / "config.json").read_text())
-    assert info["config"]["steps"] == 80 and [r["step"] for r in info["resumes"]] == [80]
+    assert info["config"]["steps"] == 80 and "resumes" not in info  # finished: evaluated again, nothing trained
     capsys.readouterr()
     assert main(["demo", "--out", str(out), "--no-progress", "--set", "steps=90"]) == 2
     assert "resumes with its own config.json" in capsys.readouterr().err
+    assert main(["demo", "--out", str(out), "--no-progress", "--preset", "demo-pixels"]) == 2
+    assert "holds a ssoc run on ssoc/CorridorRays-v0, not the demo-pixels demo" in capsys.readouterr().err
     # `ssoc eval --option-figures` writes the option visuals of any SSOC run, as the demo does
     figures = ("options.json", "option_map.png", "options.mp4")
     for name in figures:
@@ -378,3 +380,17 @@ def test_train_without_a_preset_for_its_env_warns(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["train", "--env", "ssoc/Drift-v0", "--algo", "sac", "--out", str(out), *TINY, "--steps", "20"]) == 0
     assert "warning: no preset for ssoc/Drift-v0: the config defaults apply" in capsys.readouterr().err
+
+
+def test_resuming_a_finished_run_trains_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--preset", "pendulum", "--steps", "30", "--out", str(out), *TINY]) == 0
+    before = _files(out)
+    capsys.readouterr()
+    assert main(["train", "--resume", str(out), "--no-progress"]) == 0
+    assert f"{out} finished at step 30: nothing to train" in capsys.readouterr().out
+    assert _files(out) == before  # no resume entry, no second final evaluation, no new TensorBoard file
+    # a copy branched at an earlier checkpoint, or one stopped before its final evaluation, still trains
+    (out / "summary.json").unlink()
+    assert main(["train", "--resume", str(out), "--no-progress"]) == 0
+    assert json.loads((out / "summary.json").read_text())["steps"] == 30

@@ -449,7 +449,7 @@ def test_a_run_directory_in_use_is_refused_and_left_alone(tmp_path):
     assert not (fresh / "config.json").exists()
     holder.release()
     other.release()
-    t = Trainer(cfg, run, resume=True, progress=False)  # free again
+    t = Trainer(tiny_config(steps=80), run, resume=True, progress=False)  # free again (and more steps to train)
     with pytest.raises(RunDirBusy):
         RunDirLock(run).acquire()  # and now this trainer holds it
     t.close()

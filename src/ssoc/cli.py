@@ -9,7 +9,7 @@ import os
 import sys
 from pathlib import Path
 
-from ssoc.errors import NonFiniteError, TrainingStopped, UserError
+from ssoc.errors import NonFiniteError, NothingToTrain, TrainingStopped, UserError
 
 
 def _add_train(sub: argparse._SubParsersAction) -> None:
@@ -301,7 +301,11 @@ def cmd_train(args: argparse.Namespace) -> int:
             changes["device"] = args.device
         changes.update(parse_set_args(args.set))
         cfg = apply_resume_overrides(cfg, changes)  # a field outside RESUMABLE_FIELDS: ConfigError, nothing written
-        trainer = Trainer(cfg, args.resume, resume=True, progress=not args.no_progress)
+        try:
+            trainer = Trainer(cfg, args.resume, resume=True, progress=not args.no_progress)
+        except NothingToTrain as e:
+            print(e)
+            return 0
         out = args.resume
     else:
         preset = args.preset or DEFAULT_PRESET_FOR_ENV.get(args.env or "ssoc/Corridor-v0")
@@ -384,13 +388,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
             raise UserError(f"{args.out} holds a demo run, which resumes with its own config.json: --set needs "
                             "another --out")  # fmt: skip
         cfg = load_run_config(args.out)
+        wanted = build_config(args.preset)
+        if (cfg.env, cfg.algo) != (wanted.env, wanted.algo):  # not a run of this demo (--set may change the rest)
+            raise UserError(f"{args.out} holds a {cfg.algo} run on {cfg.env}, not the {args.preset} demo "
+                            f"({wanted.algo} on {wanted.env}): give another --out")  # fmt: skip
     else:
         cfg = build_config(args.preset, parse_set_args(args.set))
-    trainer = Trainer(cfg, args.out, resume=resume, progress=not args.no_progress)
     try:
-        trainer.train()
-    finally:
-        trainer.close()
+        trainer = Trainer(cfg, args.out, resume=resume, progress=not args.no_progress)
+    except NothingToTrain:  # a finished demo run: evaluated again below
+        trainer = None
+    if trainer is not None:
+        try:
+            trainer.train()
+        finally:
+            trainer.close()
     cfg, agent, env = load_agent(args.out)
     env.close()
     res = evaluate(agent, cfg, max(cfg.eval_episodes, 1), video=args.out / "eval.mp4")

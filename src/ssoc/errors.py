@@ -27,6 +27,11 @@ class TrainingStopped(RuntimeError):
         self.step = step
 
 
+class NothingToTrain(Exception):
+    """A resume of a run that has finished (its checkpoint at the step budget, or every SSOC option done, and its
+    summary.json written at that step): nothing is trained or written, and the CLI says so and exits with 0."""
+
+
 def run_script(main: Callable[[], int | None]) -> NoReturn:
     """Run a benchmark script's ``main`` as the ``ssoc`` CLI runs a command: a :class:`UserError` is one line on
     stderr and exit code 2; Ctrl-C is one line and exit code 130 (the shell's code for SIGINT), not a traceback;

@@ -64,7 +64,7 @@ from ssoc.checkpoint import (
 )
 from ssoc.config import LEGACY_VALUES, ConfigError, RunConfig, field_names, resume_changes, validate_config
 from ssoc.envs.factory import make_env
-from ssoc.errors import NonFiniteError, TrainingStopped, UserError
+from ssoc.errors import NonFiniteError, NothingToTrain, TrainingStopped, UserError
 from ssoc.runinfo import run_info
 
 CHECKPOINT_FORMAT = 1
@@ -334,6 +334,11 @@ class Trainer:
                 self._load(load_checkpoint(self.ckpt_path, cfg.device))
                 if cfg.steps < self.step:
                     raise UserError(f"{self.run_dir} is at step {self.step}: a budget of {cfg.steps} steps is below it")
+                if self._finished_at_checkpoint():
+                    raise NothingToTrain(
+                        f"{self.run_dir} finished at step {self.step}: nothing to train (`ssoc eval {self.run_dir}` "
+                        "evaluates it; a larger --steps trains on, unless every option is done)"
+                    )
                 resume_step = self.step
                 self._record_resume()
             else:
@@ -348,6 +353,18 @@ class Trainer:
         except BaseException:
             self._lock.release()  # a bad checkpoint, say: the folder is free again at once, not at exit
             raise
+
+    def _finished_at_checkpoint(self) -> bool:
+        """The loaded checkpoint is the run's end (the budget reached or the agent finished) and summary.json was
+        written there: its final evaluation is done. A checkpoint at the budget without that summary (the process
+        ended before its final evaluation) or a branch from an earlier checkpoint still has work to do."""
+        if self.step < self.cfg.steps and not self.agent.finished:
+            return False
+        try:
+            summary = json.loads((self.run_dir / "summary.json").read_text())
+        except (OSError, json.JSONDecodeError):
+            return False
+        return summary.get("steps") == self.step
 
     def _record_resume(self) -> None:
         """Keep config.json true across resumes (which may change the resumable fields): the config is

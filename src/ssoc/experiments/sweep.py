@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ssoc.errors import UserError
+from ssoc.errors import NothingToTrain, UserError
 
 
 @dataclass(frozen=True)
@@ -78,7 +78,10 @@ def run_one(spec: RunSpec | dict, progress: bool = False) -> dict[str, Any]:
         cfg = load_run_config(spec.run_dir)
         if "steps" in spec.overrides:
             cfg.steps = int(spec.overrides["steps"])
-        trainer = Trainer(cfg, spec.run_dir, resume=True, progress=progress)
+        try:
+            trainer = Trainer(cfg, spec.run_dir, resume=True, progress=progress)
+        except NothingToTrain:  # every option done before the budget: its summary stands
+            return {"spec": asdict(spec), "state": "skipped", **json.loads((spec.run_dir / "summary.json").read_text())}
     else:
         cfg = build_config(spec.preset, {**spec.overrides, "algo": spec.algo, "seed": spec.seed})
         trainer = Trainer(cfg, spec.run_dir, progress=progress)
