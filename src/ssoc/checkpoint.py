@@ -65,7 +65,7 @@ def unreadable_reason(e: Exception) -> str:
     found = re.search(r"WeightsUnpickler error:\s*(.+)", text)
     if found:
         return f"not a torch checkpoint ({found.group(1).strip()})"
-    if isinstance(e, OSError) or "PytorchStreamReader" in text or "zip archive" in text:
+    if isinstance(e, OSError | KeyError | EOFError) or "PytorchStreamReader" in text or "zip archive" in text:
         return f"truncated or not a torch file ({type(e).__name__}: {text.splitlines()[0] if text else ''})"
     return f"{type(e).__name__}: {text.splitlines()[0] if text else ''}"
 
