@@ -101,6 +101,11 @@ def test_presets_and_envs_listing(capsys):
         assert f"{name}:" in out
     assert main(["presets", "corridor"]) == 0
     assert "alpha_min" in capsys.readouterr().out
+    # a SAC preset built on an SSOC one lists only what SAC reads; its full view marks the rest
+    line = next(x for x in out.splitlines() if x.startswith("corridor-rays-sac:"))
+    assert "algo=sac" in line and "alpha_min" not in line and "max_options" not in line and "lr=0.0003" in line
+    assert main(["presets", "corridor-rays-sac"]) == 0
+    assert re.search(r"alpha_min +0.1  \(not read by sac\)", capsys.readouterr().out)
     assert main(["envs"]) == 0
 
 

@@ -432,12 +432,20 @@ def cmd_presets(args: argparse.Namespace) -> int:
             print(f"{k:28s} {d[k]!r:18s} {allowed}{resumable}".rstrip())
         print("[resume]: may also change when a run is resumed: ssoc train --resume RUN_DIR --set FIELD=VALUE")
         return 0
+
+    def read_by(algo: str, k: str) -> bool:
+        rule = FIELD_RULES.get(k)
+        return rule is None or not rule.algos or algo in rule.algos
+
     if args.name:
-        for k, v in build_config(args.name).to_dict().items():
-            print(f"{k:28s} {v!r}")
+        cfg = build_config(args.name)
+        for k, v in cfg.to_dict().items():
+            print(f"{k:28s} {v!r}" + ("" if read_by(cfg.algo, k) else f"  (not read by {cfg.algo})"))
         return 0
-    for name, values in PRESETS.items():
-        print(f"{name}: " + ", ".join(f"{k}={v}" for k, v in values.items()))
+    default_algo = RunConfig().algo
+    for name, values in PRESETS.items():  # each preset's own values, less those its algorithm does not read
+        algo = values.get("algo", default_algo)
+        print(f"{name}: " + ", ".join(f"{k}={v}" for k, v in values.items() if read_by(algo, k)))
     return 0
 
 
