@@ -399,3 +399,11 @@ def test_resuming_a_finished_run_trains_and_writes_nothing(tmp_path, capsys):
     (out / "summary.json").unlink()
     assert main(["train", "--resume", str(out), "--no-progress"]) == 0
     assert json.loads((out / "summary.json").read_text())["steps"] == 30
+
+
+@pytest.mark.parametrize("argv", [["train", "--steps", "abc"], ["eval"], ["bogus"], ["plot", "x", "--window", "w"]])
+def test_argument_errors_are_one_line_and_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and len(err) == 1 and ": error: " in err[0] and "--help)" in err[0], err

@@ -8,8 +8,16 @@ import math
 import os
 import sys
 from pathlib import Path
+from typing import NoReturn
 
 from ssoc.errors import NonFiniteError, NothingToTrain, TrainingStopped, UserError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the CLI's rule for bad input: one line on stderr, exit code 2 (not the usage block)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def _add_train(sub: argparse._SubParsersAction) -> None:
@@ -81,7 +89,7 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="ssoc", description="Sequential Soft Option Critic: train, evaluate and reproduce the paper."
     )
     parser.add_argument("--version", action="version", version=f"ssoc {_version()}")
