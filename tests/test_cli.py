@@ -156,6 +156,7 @@ def test_demo_again_resumes_with_its_own_config(tmp_path, capsys):
         (["--preset", "pendulum", "--device", "gpu"], "bad value for device: 'gpu' (allowed: cpu | cuda | cuda:N)"),
         (["--preset", "pendulum", "--set", 'hidden=["a"]'], "expected a list of integers"),
         (["--preset", "pendulum", "--set", "hidden=[1.5]"], "bad value for hidden: [1.5]"),  # not silently 1
+        (["--preset", "pendulum", "--steps", "20", "--set", "steps=10"], "steps given both as a flag and by --set"),
         (["--preset", "pendulum", "--set", "batch_size=1e400"], "bad value for batch_size: '1e400'"),
         (["--preset", "corridor-rays-sac", "--set", 'env_kwargs={"bogus": 1}'], "refuses env_kwargs {'bogus': 1}"),
         (["--preset", "corridor-rays-sac", "--set", 'env_kwargs={"layout": "nope"}'], "unknown layout 'nope'"),

@@ -89,9 +89,7 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
-        prog="ssoc", description="Sequential Soft Option Critic: train, evaluate and reproduce the paper."
-    )
+    parser = _Parser(prog="ssoc", description="Sequential Soft Option Critic: train, evaluate and reproduce the paper.")
     parser.add_argument("--version", action="version", version=f"ssoc {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_train(sub)
@@ -188,6 +186,15 @@ def _check_backend_args(args: argparse.Namespace) -> None:
         raise UserError(f"--gpus-per-run must be >= 0, got {args.gpus_per_run:g}")
 
 
+def _with_sets(flags: dict, sets: dict) -> dict:
+    """The fields given by flags (--steps, --seed, ...) and by --set together; one field given both ways is
+    refused rather than one of them silently winning."""
+    both = sorted(set(flags) & set(sets))
+    if both:
+        raise UserError(f"{', '.join(both)} given both as a flag and by --set: give it once")
+    return {**flags, **sets}
+
+
 def _warn_without_preset(preset: str | None, env: str | None) -> None:
     """A registered env without a preset of its own trains with the config's defaults: say so (an unknown env
     is refused later, in one line)."""
@@ -210,10 +217,8 @@ def _steps(value: float) -> int:
 def _backend_overrides(args: argparse.Namespace) -> dict:
     from ssoc.config import parse_set_args
 
-    ov: dict = parse_set_args(args.set)
-    if args.steps is not None:
-        ov["steps"] = _steps(args.steps)
-    return ov
+    flags = {} if args.steps is None else {"steps": _steps(args.steps)}
+    return _with_sets(flags, parse_set_args(args.set))
 
 
 def _run_sweep(specs: list, args: argparse.Namespace, out: Path) -> list:
@@ -307,7 +312,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         changes: dict = {} if args.steps is None else {"steps": _steps(args.steps)}
         if args.device:
             changes["device"] = args.device
-        changes.update(parse_set_args(args.set))
+        changes = _with_sets(changes, parse_set_args(args.set))
         cfg = apply_resume_overrides(cfg, changes)  # a field outside RESUMABLE_FIELDS: ConfigError, nothing written
         try:
             trainer = Trainer(cfg, args.resume, resume=True, progress=not args.no_progress)
@@ -324,7 +329,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 overrides[key] = getattr(args, key)
         if args.steps is not None:
             overrides["steps"] = _steps(args.steps)
-        overrides.update(parse_set_args(args.set))
+        overrides = _with_sets(overrides, parse_set_args(args.set))
         cfg = build_config(preset, overrides)
         unread = unread_fields(cfg, overrides)
         if unread:
