@@ -344,6 +344,7 @@ def test_train_into_a_run_directory_in_use_exits_2_with_one_line(tmp_path, capsy
         (["sweep", "--env", "ssoc/CorridorRays-v0", "--algos", "sac", "--seeds", "0"], "--seeds must be >= 1, got 0"),
         (["sweep", "--env", "ssoc/CorridorRays-v0", "--algos", "sac", "--jobs", "0"], "--jobs must be >= 1, got 0"),
         (["reproduce", "corridor-rays-3", "--gpus-per-run", "-1"], "--gpus-per-run must be >= 0, got -1"),
+        (["sweep", "--env", "NoSuch-v0", "--algos", "sac"], "unknown environment 'NoSuch-v0'"),  # at planning
         (["plot", "RUNS", "--window", "0"], "--window must be >= 1, got 0"),
         (["plot", "RUNS", "--out", "OUT/curves.txt"], "the figure must end in .png, .pdf or .svg"),
         (["eval", "RUNS", "--video", "OUT/v.txt"], "the video must end in .mp4 or .gif"),
@@ -408,3 +409,10 @@ def test_argument_errors_are_one_line_and_exit_2(argv, capsys):
         main(argv)
     err = capsys.readouterr().err.strip().splitlines()
     assert e.value.code == 2 and len(err) == 1 and ": error: " in err[0] and "--help)" in err[0], err
+
+
+def test_sweep_warns_about_fields_an_arm_does_not_read(tmp_path, capsys):
+    argv = ["sweep", "--env", "ssoc/CorridorRays-v0", "--algos", "sac,ssoc", "--seeds", "1", "--set", "alpha_min=0.2"]
+    assert main([*argv, "--out", str(tmp_path / "sw"), "--dry-run"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["warning: algo sac does not read alpha_min: no effect"]

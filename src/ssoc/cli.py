@@ -195,6 +195,17 @@ def _with_sets(flags: dict, sets: dict) -> dict:
     return {**flags, **sets}
 
 
+def _warn_unread(specs_by_algo: dict, preset: str | None, overrides: dict) -> None:
+    """As `ssoc train` does: a --set field that an arm's algorithm does not read has no effect there."""
+    from ssoc.config import unread_fields
+    from ssoc.presets import build_config
+
+    for algo, spec in specs_by_algo.items():
+        unread = unread_fields(build_config(preset, {**spec.overrides, "algo": algo}), overrides)
+        if unread:
+            print(f"warning: algo {algo} does not read {', '.join(unread)}: no effect", file=sys.stderr)
+
+
 def _warn_without_preset(preset: str | None, env: str | None) -> None:
     """A registered env without a preset of its own trains with the config's defaults: say so (an unknown env
     is refused later, in one line)."""
@@ -245,7 +256,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     preset = args.preset or DEFAULT_PRESET_FOR_ENV.get(args.env)
     _warn_without_preset(preset, args.env)
     arms = [Arm(a, a, preset, {"env": args.env}) for a in algos]
-    specs = plan_sweep(arms, list(range(args.seeds or 5)), args.out, _backend_overrides(args))
+    overrides = _backend_overrides(args)
+    specs = plan_sweep(arms, list(range(args.seeds or 5)), args.out, overrides)
+    _warn_unread({s.algo: s for s in specs}, preset, overrides)
     _run_sweep(specs, args, args.out)
     return 0
 
