@@ -194,6 +194,9 @@ def test_presets_fields_lists_the_allowed_values(capsys):
     assert "none or integer >= 1" in lines["buffer_tail"] and "off | select" in lines["ssoc_oracle"]
     assert lines["lr"].endswith("[resume]") and lines["bce_steps"].endswith("(ssoc only)  [resume]")
     assert "[resume]" not in lines["gamma"] and "[resume]" not in lines["hidden"]
+    assert main(["presets", "pendulum", "--fields"]) == 0  # that preset's values in the value column
+    lines = {line.split()[0]: line.split() for line in capsys.readouterr().out.splitlines()}
+    assert lines["field"][1] == "pendulum" and lines["batch_size"][1] == "256" and lines["lr"][1] == "0.001"
 
 
 def test_setting_another_algorithms_field_warns(tmp_path, capsys):

@@ -448,9 +448,9 @@ def cmd_presets(args: argparse.Namespace) -> int:
     from ssoc.config import FIELD_RULES, RESUMABLE_FIELDS, RunConfig, field_names
     from ssoc.presets import PRESETS, build_config
 
-    if args.fields:
-        d = RunConfig().to_dict()
-        print(f"{'field':28s} {'default':18s} allowed")
+    if args.fields:  # with a NAME, that preset's values in place of the defaults
+        d = (build_config(args.name) if args.name else RunConfig()).to_dict()
+        print(f"{'field':28s} {args.name or 'default':18s} allowed")
         for k in field_names():
             rule = FIELD_RULES.get(k)
             allowed = "" if rule is None else rule.text + (f"  ({', '.join(rule.algos)} only)" if rule.algos else "")
