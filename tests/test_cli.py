@@ -348,8 +348,10 @@ def test_train_into_a_run_directory_in_use_exits_2_with_one_line(tmp_path, capsy
         (["sweep", "--env", "ssoc/CorridorRays-v0", "--algos", "sac", "--jobs", "0"], "--jobs must be >= 1, got 0"),
         (["reproduce", "corridor-rays-3", "--gpus-per-run", "-1"], "--gpus-per-run must be >= 0, got -1"),
         (["sweep", "--env", "NoSuch-v0", "--algos", "sac"], "unknown environment 'NoSuch-v0'"),  # at planning
+        (["sweep", "--env", "ssoc/CorridorRays-v0", "--algos", "sac", "--set", "seed=7"], "--set seed: a sweep takes"),
+        (["reproduce", "corridor-rays-3", "--set", "env=ssoc/Corridor-v0"], "--set env: a sweep takes them"),
         (["plot", "RUNS", "--window", "0"], "--window must be >= 1, got 0"),
-        (["plot", "RUNS", "--out", "OUT/curves.txt"], "the figure must end in .png, .pdf or .svg"),
+        (["plot", "RUNS", "--out", "OUT/curves.txt"], "the figure needs a file type matplotlib writes"),
         (["eval", "RUNS", "--video", "OUT/v.txt"], "the video must end in .mp4 or .gif"),
     ],
 )

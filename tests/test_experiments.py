@@ -125,3 +125,29 @@ def test_ray_backend_round_trip(tmp_path):
     assert [r["state"] for r in results] == ["trained", "trained"]
     for s in specs:
         assert json.loads((s.run_dir / "summary.json").read_text())["steps"] == 60
+
+
+def test_sweep_checks_runs_in_place_by_what_their_algorithm_reads(tmp_path):
+    """A run in the sweep's folder counts as the sweep's if every field its algorithm reads agrees; a folder that
+    never reached a checkpoint starts afresh; one interrupted beyond a smaller budget is finalised where it stands."""
+    from ssoc.presets import build_config
+    from ssoc.trainer import Trainer
+
+    specs = plan_sweep(arms()[:1], [0], tmp_path)
+    run = specs[0].run_dir
+    t = Trainer(build_config(None, {**TINY, "algo": "sac", "seed": 0}), run, progress=False)
+    t.train(stop_after=90)  # checkpoints at episode ends after 40 and 80 steps
+    t.close()
+    assert plan_sweep(arms()[:1], [0], tmp_path, {"alpha_min": 0.5})  # an SSOC field: not another SAC run
+    with pytest.raises(UserError, match="gamma"):
+        plan_sweep(arms()[:1], [0], tmp_path, {"gamma": 0.5})
+    from ssoc.checkpoint import load_checkpoint
+
+    reached = load_checkpoint(run / "checkpoint.pt")["step"]
+    assert reached > 40
+    (result,) = execute(plan_sweep(arms()[:1], [0], tmp_path, {"steps": reached - 10}), "local")
+    assert result["state"] == "resumed" and result["steps"] == reached  # not refused: those steps already stand
+    fresh = tmp_path / "sac" / "seed1"
+    fresh.mkdir(parents=True)
+    (fresh / "config.json").write_text('{"config": {"gamma": 0.5}}')  # a run that failed before any checkpoint
+    assert len(plan_sweep(arms()[:1], [1], tmp_path)) == 1

@@ -292,6 +292,10 @@ def test_her_on_the_rays_instruction_corridor_relabels_the_vector_tail():
     goals = np.argmax(b.obs[:, -3:], axis=1)
     assert sorted(set(goals)) == [0, 2] and (goals == 2).sum() == n
     assert sorted(b.reward[b.terminated.astype(bool)]) == [-0.5, 1.0]  # the copy's end is a success
+    wrong = replace(cfg, her_goal_key="tail:2")  # the vector ends in 3 goals: its last 2 entries are no one-hot
+    spec = goal_spec_from_config(wrong, env.observation_space)
+    with pytest.raises(UserError, match=r"the goal \(last 2 entries of the observation\) is not a one-hot of 2"):
+        spec.check(env.reset(seed=0, options={"goal": 0})[0])
     env.close()
 
 

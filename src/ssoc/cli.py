@@ -195,6 +195,15 @@ def _with_sets(flags: dict, sets: dict) -> dict:
     return {**flags, **sets}
 
 
+def _refuse_sweep_sets(args: argparse.Namespace) -> None:
+    """A sweep's env, algorithms and seeds are its own arguments: by --set they would be dropped or would win."""
+    from ssoc.config import parse_set_args
+
+    fixed = sorted({"env", "algo", "seed"} & set(parse_set_args(args.set)))
+    if fixed:
+        raise UserError(f"--set {', '.join(fixed)}: a sweep takes them from --env, --algos and --seeds")
+
+
 def _warn_unread(specs_by_algo: dict, preset: str | None, overrides: dict) -> None:
     """As `ssoc train` does: a --set field that an arm's algorithm does not read has no effect there."""
     from ssoc.config import unread_fields
@@ -253,6 +262,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if not algos:
         raise UserError("--algos needs at least one algorithm")
     _check_backend_args(args)
+    _refuse_sweep_sets(args)
     preset = args.preset or DEFAULT_PRESET_FOR_ENV.get(args.env)
     _warn_without_preset(preset, args.env)
     arms = [Arm(a, a, preset, {"env": args.env}) for a in algos]
@@ -270,8 +280,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     if args.window < 1:
         raise UserError(f"--window must be >= 1, got {args.window}")
-    if args.out.suffix.lower() not in (".png", ".pdf", ".svg"):
-        raise UserError(f"--out {args.out}: the figure must end in .png, .pdf or .svg")
+    from matplotlib.figure import Figure
+
+    formats = Figure().canvas.get_supported_filetypes()
+    if args.out.suffix.lower().lstrip(".") not in formats:
+        raise UserError(f"--out {args.out}: the figure needs a file type matplotlib writes ({', '.join(formats)})")
     res = plot_runs(args.runs, args.metric, args.out, args.window, args.label_by)
     for label, d in res.items():
         j = int(np.flatnonzero(~np.isnan(d["mean"]))[-1])  # the curve's end (shorter arms end early)
@@ -298,6 +311,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         return 0
     exp = get_experiment(args.name)
     _check_backend_args(args)
+    _refuse_sweep_sets(args)
     out = args.out / exp.name
     ov = {"steps": exp.steps, **_backend_overrides(args)}
     specs = plan_sweep(list(exp.arms), list(range(args.seeds or exp.seeds)), out, ov)
@@ -509,8 +523,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ssoc {args.command}: error: {e}", file=sys.stderr)
         return 3
     except TrainingStopped as e:
-        run = getattr(args, "resume", None) or getattr(args, "out", None) or "RUN_DIR"
-        print(f"ssoc {args.command}: {e}; continue with `ssoc train --resume {run}`", file=sys.stderr)
+        how = (
+            "run the same command again to resume the sweep"
+            if args.command in ("sweep", "reproduce")
+            else f"continue with `ssoc train --resume {e.run_dir or 'RUN_DIR'}`"
+        )
+        print(f"ssoc {args.command}: {e}; {how}", file=sys.stderr)
         return 143
     except BrokenPipeError:  # `ssoc presets | head`: the reader has gone; end quietly, as a SIGPIPE'd tool would
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -5,11 +5,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import numbers
 import re
 import typing
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, Literal
+
+import numpy as np
 
 from ssoc.agents import ALGOS
 from ssoc.agents.sac import SACConfig
@@ -231,8 +234,8 @@ def _number(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool, in
 
     def ok(v: Any) -> bool:
         kinds = int if integer else int | float
-        if isinstance(v, bool) or not isinstance(v, kinds) or not math.isfinite(v):
-            return False
+        if isinstance(v, bool) or not isinstance(v, kinds) or (isinstance(v, float) and not math.isfinite(v)):
+            return False  # an int is finite however large (math.isfinite would overflow on it)
         return not (lo is not None and (v <= lo if lo_open else v < lo)) and not (
             hi is not None and (v >= hi if hi_open else v > hi)
         )
@@ -513,6 +516,15 @@ def field_names() -> list[str]:
     return [f.name for f in dataclasses.fields(RunConfig)]
 
 
+def is_whole_number(v: Any) -> bool:
+    """An integer of any kind (Python, numpy), or a float with no fractional part (2e4); not a bool."""
+    if isinstance(v, bool | np.bool_):
+        return False
+    if isinstance(v, numbers.Integral):
+        return True
+    return isinstance(v, numbers.Real) and math.isfinite(v) and float(v).is_integer()
+
+
 def _coerce(name: str, value: Any) -> Any:
     """Turn a preset/CLI value into the field's type; strings are parsed (``1e4``, ``true``, ``[5,3,2]``)."""
     tp = _FIELD_TYPES[name]
@@ -537,7 +549,10 @@ def _coerce(name: str, value: Any) -> Any:
                     return False
                 raise ValueError(s)
             if base is int:
-                f = float(s)
+                try:
+                    return int(s)  # exact, however large
+                except ValueError:
+                    f = float(s)  # 2e4
                 if not f.is_integer():  # 2.5, inf, nan (and 1e400, which float() reads as inf)
                     raise ValueError(s)
                 return int(f)
@@ -557,7 +572,7 @@ def _coerce(name: str, value: Any) -> Any:
     if origin is tuple:
 
         def integer(v: Any) -> bool:
-            return isinstance(v, int | float) and not isinstance(v, bool) and float(v).is_integer()
+            return is_whole_number(v)
 
         if not isinstance(value, list | tuple) or not all(integer(v) for v in value):
             raise ConfigError(f"bad value for {name}: {value!r} (expected a list of integers)")
@@ -571,7 +586,7 @@ def _coerce(name: str, value: Any) -> Any:
             raise ConfigError(f"bad value for {name}: {value!r} (expected true/false)")
         return value
     if base is int:
-        if isinstance(value, bool) or not isinstance(value, int | float) or not float(value).is_integer():
+        if not is_whole_number(value):
             raise ConfigError(f"bad value for {name}: {value!r} (expected an integer)")
         return int(value)
     if base is float:

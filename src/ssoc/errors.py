@@ -22,8 +22,17 @@ class TrainingStopped(RuntimeError):
     """Training received SIGTERM and stopped at the next episode boundary after writing a checkpoint there: the
     run continues exactly with ``ssoc train --resume RUN_DIR``."""
 
-    def __init__(self, step: int) -> None:
+    def __init__(self, step: int, run_dir: str | Path | None = None) -> None:
         super().__init__(f"stopped by SIGTERM at step {step}, checkpoint written")
+        self.step = step
+        self.run_dir = run_dir
+
+
+class BudgetBelowStep(UserError):
+    """A resume asked for fewer steps than its checkpoint has reached (``step``)."""
+
+    def __init__(self, message: str, step: int) -> None:
+        super().__init__(message)
         self.step = step
 
 

@@ -64,7 +64,7 @@ from ssoc.checkpoint import (
 )
 from ssoc.config import LEGACY_VALUES, ConfigError, RunConfig, field_names, resume_changes, validate_config
 from ssoc.envs.factory import make_env
-from ssoc.errors import NonFiniteError, NothingToTrain, TrainingStopped, UserError
+from ssoc.errors import BudgetBelowStep, NonFiniteError, NothingToTrain, TrainingStopped, UserError
 from ssoc.runinfo import run_info
 
 CHECKPOINT_FORMAT = 1
@@ -333,7 +333,9 @@ class Trainer:
                 self._lock.acquire()  # before the checkpoint is read: another live process may be replacing it
                 self._load(load_checkpoint(self.ckpt_path, cfg.device))
                 if cfg.steps < self.step:
-                    raise UserError(f"{self.run_dir} is at step {self.step}: a budget of {cfg.steps} steps is below it")
+                    raise BudgetBelowStep(
+                        f"{self.run_dir} is at step {self.step}: a budget of {cfg.steps} steps is below it", self.step
+                    )
                 if self._finished_at_checkpoint():
                     raise NothingToTrain(
                         f"{self.run_dir} finished at step {self.step}: nothing to train (`ssoc eval {self.run_dir}` "
@@ -352,6 +354,7 @@ class Trainer:
             self.logger = RunLogger(self.run_dir, resume_step, extra)
         except BaseException:
             self._lock.release()  # a bad checkpoint, say: the folder is free again at once, not at exit
+            self.env.close()
             raise
 
     def _finished_at_checkpoint(self) -> bool:
@@ -359,6 +362,8 @@ class Trainer:
         written there: its final evaluation is done. A checkpoint at the budget without that summary (the process
         ended before its final evaluation) or a branch from an earlier checkpoint still has work to do."""
         if self.step < self.cfg.steps and not self.agent.finished:
+            return False
+        if getattr(self.agent, "option_end_pending", False):  # an option{k}-end.pt branch: the end is still to run
             return False
         try:
             summary = json.loads((self.run_dir / "summary.json").read_text())
@@ -539,7 +544,7 @@ class Trainer:
                     if self.last_checkpoint != self.step:  # not when the schedule just wrote this one
                         self.save()
                         self.logger.flush()
-                    raise TrainingStopped(self.step)
+                    raise TrainingStopped(self.step, self.run_dir)
         finally:
             if prev_handler is not None:
                 signal.signal(signal.SIGTERM, prev_handler)

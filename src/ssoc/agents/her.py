@@ -87,6 +87,13 @@ class GoalSpec:
     def desired(self, obs: Any) -> int:
         return int(np.argmax(self.goal_entry(obs)))
 
+    def check(self, obs: Any) -> None:
+        """Refuse an observation whose goal entry is not a one-hot of ``n_goals`` (a wrong ``tail:N``, say)."""
+        g = self.goal_entry(obs)
+        if g.shape != (self.n_goals,) or not np.isin(g, (0.0, 1.0)).all() or g.sum() != 1:
+            where = f"entry {self.key!r}" if self.key is not None else f"last {self.n_goals} entries"
+            raise UserError(f"the goal ({where} of the observation) is not a one-hot of {self.n_goals} goals: {g}")
+
     def with_goal(self, obs: Any, goal: np.ndarray) -> Any:
         """``obs`` with its goal entry replaced by ``goal`` (a new object; ``obs`` is left as it is)."""
         if self.key is not None:
@@ -158,6 +165,8 @@ def relabel_episode(episode: list[Step], spec: GoalSpec) -> list[Step]:
     if not episode or episode[-1].achieved is None:
         return []
     goal = episode[-1].achieved
+    if not 0 <= goal < spec.n_goals:
+        raise UserError(f"the episode reached goal {goal}, but the goal spec has {spec.n_goals} goals")
     if goal == spec.desired(episode[0].obs):
         return []
     g = spec.encode(goal)
@@ -235,6 +244,8 @@ class HERAgent:
         return metrics
 
     def _commit_episode(self) -> None:
+        if self.episode:
+            self.goal_spec.check(self.episode[0].obs)
         relabelled = relabel_episode(self.episode, self.goal_spec) if self.cfg.her_relabel else []
         for st in self.episode + relabelled:
             self.buffer.add(st.obs, st.action, st.reward, st.next_obs, st.terminated, st.truncated)

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from ssoc.errors import NothingToTrain, UserError
+from ssoc.errors import BudgetBelowStep, NothingToTrain, UserError
 
 
 @dataclass(frozen=True)
@@ -79,7 +79,11 @@ def run_one(spec: RunSpec | dict, progress: bool = False) -> dict[str, Any]:
         if "steps" in spec.overrides:
             cfg.steps = int(spec.overrides["steps"])
         try:
-            trainer = Trainer(cfg, spec.run_dir, resume=True, progress=progress)
+            try:
+                trainer = Trainer(cfg, spec.run_dir, resume=True, progress=progress)
+            except BudgetBelowStep as e:  # interrupted beyond a smaller budget asked now: finalised where it stands
+                cfg.steps = e.step
+                trainer = Trainer(cfg, spec.run_dir, resume=True, progress=progress)
         except NothingToTrain:  # every option done before the budget: its summary stands
             return {"spec": asdict(spec), "state": "skipped", **json.loads((spec.run_dir / "summary.json").read_text())}
     else:
@@ -126,22 +130,30 @@ def check_env_id(env_id: str) -> None:
 
     import ssoc  # noqa: F401 - registers the ssoc/ ids
 
-    if env_id not in gym.registry:
+    try:
+        gym.spec(env_id)
+    except gym.error.Error as e:
         known = sorted(k for k in gym.registry if k.startswith("ssoc/"))
-        raise UserError(f"unknown environment {env_id!r}; ssoc ids: {', '.join(known)}")
+        raise UserError(f"unknown environment {env_id!r}; ssoc ids: {', '.join(known)}") from e
 
 
 def check_existing_run(run_dir: Path, cfg: Any) -> None:
     """A run directory already in place must hold a run of the config asked for: a sweep skips or resumes it, so
     a run made with other settings would stand in the summary for this one (only :data:`SWEEP_FREE_FIELDS` may
     differ)."""
+    from ssoc.config import FIELD_RULES
     from ssoc.trainer import load_run_config
 
-    if not (run_dir / "config.json").is_file():
-        return
+    if not ((run_dir / "checkpoint.pt").is_file() or (run_dir / "summary.json").is_file()):
+        return  # a folder whose run never reached a checkpoint starts afresh
     stored = load_run_config(run_dir, warn=False).to_dict()
     wanted = cfg.to_dict()
-    differ = sorted(k for k in wanted if k not in SWEEP_FREE_FIELDS and stored.get(k) != wanted[k])
+
+    def read(k: str) -> bool:  # fields of another algorithm (SSOC's, on a SAC arm) do not make another run
+        rule = FIELD_RULES.get(k)
+        return rule is None or not rule.algos or wanted["algo"] in rule.algos
+
+    differ = sorted(k for k in wanted if k not in SWEEP_FREE_FIELDS and read(k) and stored.get(k) != wanted[k])
     if differ:
         shown = ", ".join(f"{k} {stored.get(k)!r} (asked {wanted[k]!r})" for k in differ[:4])
         more = f" and {len(differ) - 4} more" if len(differ) > 4 else ""
