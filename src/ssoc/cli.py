@@ -459,7 +459,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def cmd_presets(args: argparse.Namespace) -> int:
-    from ssoc.config import FIELD_RULES, RESUMABLE_FIELDS, RunConfig, field_names
+    from ssoc.config import FIELD_RULES, RESUMABLE_FIELDS, RunConfig, field_names, reads
     from ssoc.presets import PRESETS, build_config
 
     if args.fields:  # with a NAME, that preset's values in place of the defaults
@@ -473,19 +473,15 @@ def cmd_presets(args: argparse.Namespace) -> int:
         print("[resume]: may also change when a run is resumed: ssoc train --resume RUN_DIR --set FIELD=VALUE")
         return 0
 
-    def read_by(algo: str, k: str) -> bool:
-        rule = FIELD_RULES.get(k)
-        return rule is None or not rule.algos or algo in rule.algos
-
     if args.name:
         cfg = build_config(args.name)
         for k, v in cfg.to_dict().items():
-            print(f"{k:28s} {v!r}" + ("" if read_by(cfg.algo, k) else f"  (not read by {cfg.algo})"))
+            print(f"{k:28s} {v!r}" + ("" if reads(cfg.algo, k) else f"  (not read by {cfg.algo})"))
         return 0
     default_algo = RunConfig().algo
     for name, values in PRESETS.items():  # each preset's own values, less those its algorithm does not read
         algo = values.get("algo", default_algo)
-        print(f"{name}: " + ", ".join(f"{k}={v}" for k, v in values.items() if read_by(algo, k)))
+        print(f"{name}: " + ", ".join(f"{k}={v}" for k, v in values.items() if reads(algo, k)))
     return 0
 
 

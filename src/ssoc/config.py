@@ -488,15 +488,16 @@ def with_start_jitter(cfg: RunConfig, degrees: float) -> RunConfig:
     return dataclasses.replace(cfg, env_kwargs={**(cfg.env_kwargs or {}), "start_heading_jitter_deg": degrees})
 
 
+def reads(algo: str, name: str) -> bool:
+    """Whether algorithm ``algo`` reads config field ``name`` (a rule's ``algos`` names the only ones that do)."""
+    rule = FIELD_RULES.get(name)
+    return rule is None or not rule.algos or algo in rule.algos
+
+
 def unread_fields(cfg: RunConfig, names: Iterable[str]) -> list[str]:
     """The fields among ``names`` that ``cfg.algo`` does not read and that differ from their defaults."""
     default = RunConfig()
-    out = []
-    for name in names:
-        rule = FIELD_RULES.get(name)
-        if rule and rule.algos and cfg.algo not in rule.algos and getattr(cfg, name) != getattr(default, name):
-            out.append(name)
-    return out
+    return [n for n in names if not reads(cfg.algo, n) and getattr(cfg, n) != getattr(default, n)]
 
 
 # Fields added after runs existed, with the behaviour those older runs had: a config.json that lacks the field

@@ -141,7 +141,7 @@ def check_existing_run(run_dir: Path, cfg: Any) -> None:
     """A run directory already in place must hold a run of the config asked for: a sweep skips or resumes it, so
     a run made with other settings would stand in the summary for this one (only :data:`SWEEP_FREE_FIELDS` may
     differ)."""
-    from ssoc.config import FIELD_RULES
+    from ssoc.config import reads
     from ssoc.trainer import load_run_config
 
     if not ((run_dir / "checkpoint.pt").is_file() or (run_dir / "summary.json").is_file()):
@@ -149,11 +149,9 @@ def check_existing_run(run_dir: Path, cfg: Any) -> None:
     stored = load_run_config(run_dir, warn=False).to_dict()
     wanted = cfg.to_dict()
 
-    def read(k: str) -> bool:  # fields of another algorithm (SSOC's, on a SAC arm) do not make another run
-        rule = FIELD_RULES.get(k)
-        return rule is None or not rule.algos or wanted["algo"] in rule.algos
-
-    differ = sorted(k for k in wanted if k not in SWEEP_FREE_FIELDS and read(k) and stored.get(k) != wanted[k])
+    # fields of another algorithm (SSOC's, on a SAC arm) do not make another run
+    algo = wanted["algo"]
+    differ = sorted(k for k in wanted if k not in SWEEP_FREE_FIELDS and reads(algo, k) and stored.get(k) != wanted[k])
     if differ:
         shown = ", ".join(f"{k} {stored.get(k)!r} (asked {wanted[k]!r})" for k in differ[:4])
         more = f" and {len(differ) - 4} more" if len(differ) > 4 else ""
