@@ -21,6 +21,21 @@ def is_image_space(space: gym.Space) -> bool:
     return isinstance(space, gym.spaces.Box) and space.dtype == np.uint8 and len(space.shape) == 3
 
 
+def unknown_env(env_id: str, e: Exception) -> UnknownEnvError:
+    known = sorted(k for k in gym.registry if k.startswith("ssoc/"))
+    return UnknownEnvError(f"unknown environment {env_id!r} ({type(e).__name__}); ssoc ids: {', '.join(known)}")
+
+
+def check_env_id(env_id: str) -> None:
+    """Refuse an id that ``gymnasium.make`` would not find, without making the env (a sweep, when planned)."""
+    import ssoc  # noqa: F401 - registers the ssoc/ ids
+
+    try:
+        gym.spec(env_id)
+    except gym.error.Error as e:
+        raise unknown_env(env_id, e) from e
+
+
 def make_env(
     env_id: str,
     frame_stack: int = 0,
@@ -36,10 +51,7 @@ def make_env(
     try:
         env = gym.make(env_id, **kwargs)
     except gym.error.Error as e:
-        known = sorted(k for k in gym.registry if k.startswith("ssoc/"))
-        raise UnknownEnvError(
-            f"unknown environment {env_id!r} ({type(e).__name__}); ssoc ids: {', '.join(known)}"
-        ) from e
+        raise unknown_env(env_id, e) from e
     except (TypeError, ValueError) as e:
         if isinstance(e, UserError) or not env_kwargs:
             raise  # without env_kwargs a TypeError is a bug, not bad input: keep its traceback

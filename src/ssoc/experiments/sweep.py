@@ -101,6 +101,7 @@ def plan_sweep(
 ) -> list[RunSpec]:
     """The runs of a sweep, ``OUT/<label>/seed<N>``; validates every configuration before anything is written.
     ``overrides`` (e.g. ``steps``) apply to every arm, on top of the arm's own."""
+    from ssoc.envs.factory import check_env_id
     from ssoc.presets import build_config
 
     specs = []
@@ -111,7 +112,7 @@ def plan_sweep(
         ov = {**arm.overrides, **(overrides or {})}
         for seed in seeds:
             cfg = build_config(arm.preset, {**ov, "algo": arm.algo, "seed": seed})  # raises on bad input
-            check_env_id(cfg.env)
+            check_env_id(cfg.env)  # an unknown env is refused now, not at its first run
             run_dir = Path(out) / arm.label / f"seed{seed}"
             check_existing_run(run_dir, cfg)
             specs.append(RunSpec(arm.label, arm.algo, seed, arm.preset, str(run_dir), ov))
@@ -122,19 +123,6 @@ def plan_sweep(
 # sweep resumes it) and settings that change neither what is learned nor what is reported.
 SWEEP_FREE_FIELDS = ("steps", "device", "threads", "eval_every", "checkpoint_every", "log_every", "video_fps",
                      "option_end_checkpoints")  # fmt: skip
-
-
-def check_env_id(env_id: str) -> None:
-    """An unregistered env is refused when the sweep is planned, not when its first run starts."""
-    import gymnasium as gym
-
-    import ssoc  # noqa: F401 - registers the ssoc/ ids
-
-    try:
-        gym.spec(env_id)
-    except gym.error.Error as e:
-        known = sorted(k for k in gym.registry if k.startswith("ssoc/"))
-        raise UserError(f"unknown environment {env_id!r}; ssoc ids: {', '.join(known)}") from e
 
 
 def check_existing_run(run_dir: Path, cfg: Any) -> None:
