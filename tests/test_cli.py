@@ -153,6 +153,7 @@ def test_demo_again_resumes_with_its_own_config(tmp_path, capsys):
         (["--preset", "pendulum", "--set", "tau=2"], "bad value for tau: 2.0 (allowed: [0, 1])"),
         (["--preset", "pendulum", "--set", "batch_size=512", "--set", "buffer_size=100"], "larger than buffer_size"),
         (["--preset", "pendulum", "--seed", "-1"], "bad value for seed: -1"),
+        (["--preset", "pendulum", "--seed", str(2**64)], "allowed: integer [0, 4294967295]"),  # not torch's overflow
         (["--preset", "pendulum", "--device", "gpu"], "bad value for device: 'gpu' (allowed: cpu | cuda | cuda:N)"),
         (["--preset", "pendulum", "--set", 'hidden=["a"]'], "expected a list of integers"),
         (["--preset", "pendulum", "--set", "hidden=[1.5]"], "bad value for hidden: [1.5]"),  # not silently 1
@@ -349,7 +350,7 @@ def test_train_into_a_run_directory_in_use_exits_2_with_one_line(tmp_path, capsy
         (["reproduce", "corridor-rays-3", "--gpus-per-run", "-1"], "--gpus-per-run must be >= 0, got -1"),
         (["sweep", "--env", "NoSuch-v0", "--algos", "sac"], "unknown environment 'NoSuch-v0'"),  # at planning
         (["sweep", "--env", "ssoc/CorridorRays-v0", "--algos", "sac", "--set", "seed=7"], "--set seed: a sweep takes"),
-        (["reproduce", "corridor-rays-3", "--set", "env=ssoc/Corridor-v0"], "--set env: a sweep takes them"),
+        (["reproduce", "corridor-rays-3", "--set", "env=ssoc/Corridor-v0"], "--set env: the experiment fixes"),
         (["plot", "RUNS", "--window", "0"], "--window must be >= 1, got 0"),
         (["plot", "RUNS", "--out", "OUT/curves.txt"], "the figure needs a file type matplotlib writes"),
         (["eval", "RUNS", "--video", "OUT/v.txt"], "the video must end in .mp4 or .gif"),

@@ -320,3 +320,20 @@ def test_instruction_rays_presets_train(tmp_path, preset, algo):
     trainer.train()
     trainer.close()
     assert trainer.step == 160 and (tmp_path / "run" / "checkpoint.pt").exists()
+
+
+@pytest.mark.parametrize("env_id", ["ssoc/CorridorInstructionRays-v0", "ssoc/CorridorArrowsRays-v0"])
+def test_sac_her_reads_the_goal_on_each_goal_rays_envs_default_preset(env_id):
+    """`ssoc train --env ID --algo sac-her` takes the env's default preset: its her_goal_key must find the one-hot
+    (a flat vector has no key for "auto"), and the SSOC arm of the same preset ignores the field."""
+    from ssoc.config import unread_fields
+    from ssoc.presets import DEFAULT_PRESET_FOR_ENV, build_config
+
+    cfg = build_config(DEFAULT_PRESET_FOR_ENV[env_id], {"algo": "sac-her"})
+    env = gym.make(env_id)
+    spec = goal_spec_from_config(cfg, env.observation_space)
+    assert spec.n_goals == env.unwrapped.task.n_goals
+    for goal in range(spec.n_goals):
+        spec.check(env.reset(seed=goal, options={"goal": goal})[0])  # the tail is that goal's one-hot
+    env.close()
+    assert unread_fields(build_config(DEFAULT_PRESET_FOR_ENV[env_id]), ["her_goal_key"]) == ["her_goal_key"]

@@ -418,12 +418,45 @@ def test_sigterm_checkpoints_at_the_episode_end_and_resumes_exactly(tmp_path):
 
 def test_cli_exit_code_after_sigterm(tmp_path, monkeypatch, capsys):
     def stopped(self, stop_after=None):
-        raise TrainingStopped(42)
+        raise TrainingStopped(42, self.run_dir)
 
     monkeypatch.setattr(Trainer, "train", stopped)
     code = cli_main(["train", "--preset", "pendulum", "--steps", "100", "--out", str(tmp_path / "r"), "--no-progress"])
     assert code == 143
-    assert "stopped by SIGTERM at step 42" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "stopped by SIGTERM at step 42, checkpoint written;" in err
+    assert f"continue with `ssoc train --resume {tmp_path / 'r'}`" in err
+    code = cli_main(["demo", "--out", str(tmp_path / "d"), "--no-progress"])  # the demo resumes by itself
+    assert code == 143 and capsys.readouterr().err.endswith("run the same command again to resume the demo\n")
+
+
+def test_cli_interrupt_names_how_each_command_carries_on(tmp_path, monkeypatch, capsys):
+    """Ctrl-C: a training names its resume, a sweep and the demo the same command again, an eval only stops."""
+
+    def interrupted(self, stop_after=None):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Trainer, "train", interrupted)
+    assert cli_main(["train", "--preset", "pendulum", "--out", str(tmp_path / "r"), "--no-progress"]) == 130
+    assert "the last checkpoint stands; continue with `ssoc train --resume RUN_DIR`" in capsys.readouterr().err
+    sweep = ["sweep", "--env", "Pendulum-v1", "--algos", "sac", "--seeds", "1", "--out", str(tmp_path / "s")]
+    assert cli_main(sweep) == 130
+    assert capsys.readouterr().err.endswith("run the same command again to resume the sweep\n")
+
+    def eval_interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("ssoc.trainer.load_agent", eval_interrupted)
+    assert cli_main(["eval", str(tmp_path / "r")]) == 130
+    assert capsys.readouterr().err == "ssoc eval: interrupted\n"
+
+
+def test_training_stopped_survives_pickling():
+    """A sweep worker's stop reaches the parent pickled: the same step, run and one-line message."""
+    import pickle
+
+    e = pickle.loads(pickle.dumps(TrainingStopped(7, "runs/r")))
+    assert (e.step, e.run_dir, str(e)) == (7, "runs/r", "stopped by SIGTERM at step 7, checkpoint written")
 
 
 def test_a_run_directory_in_use_is_refused_and_left_alone(tmp_path):

@@ -112,7 +112,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p = sub.add_parser("presets", help="list presets and their values", description="List the presets.")
     p.add_argument("name", nargs="?", help="show one preset in full (all fields)")
-    p.add_argument("--fields", action="store_true", help="list every config field, its default and allowed values")
+    p.add_argument(
+        "--fields",
+        action="store_true",
+        help="list every config field, its allowed values and its default (with NAME: that preset's value)",
+    )
     sub.add_parser("envs", help="list the registered ssoc environment ids", description="List environment ids.")
     _add_experiment_commands(sub)
     return parser
@@ -134,7 +138,7 @@ def _add_experiment_commands(sub: argparse._SubParsersAction) -> None:
         "sweep",
         help="train every (algorithm, seed) pair; resumable",
         description="Multi-seed sweep: OUT/<algo>/seed<N> per run; finished runs are skipped, interrupted ones "
-        "resume; a summary table is written at the end.",
+        "resume, and a run there made with other settings is refused; a summary table is written at the end.",
     )
     p.add_argument("--env", required=True, help="environment id")
     p.add_argument("--algos", required=True, help="comma-separated algorithms, e.g. ssoc,sac,soc")
@@ -201,7 +205,20 @@ def _refuse_sweep_sets(args: argparse.Namespace) -> None:
 
     fixed = sorted({"env", "algo", "seed"} & set(parse_set_args(args.set)))
     if fixed:
-        raise UserError(f"--set {', '.join(fixed)}: a sweep takes them from --env, --algos and --seeds")
+        source = (
+            "the experiment fixes env and algo, and seeds come from --seeds"
+            if args.command == "reproduce"
+            else "a sweep takes them from --env, --algos and --seeds"
+        )
+        raise UserError(f"--set {', '.join(fixed)}: {source}")
+
+
+def _resume_hint(command: str, run_dir: object = None) -> str:
+    """How to carry on after a stop: a sweep or the demo by running the same command again (it skips what is done,
+    resumes what was cut and, for the demo, evaluates afterwards), a training by `ssoc train --resume`."""
+    if command in ("sweep", "reproduce", "demo"):
+        return f"run the same command again to resume the {'demo' if command == 'demo' else 'sweep'}"
+    return f"continue with `ssoc train --resume {run_dir or 'RUN_DIR'}`"
 
 
 def _warn_unread(specs_by_algo: dict, preset: str | None, overrides: dict) -> None:
@@ -519,21 +536,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ssoc {args.command}: error: {e}", file=sys.stderr)
         return 3
     except TrainingStopped as e:
-        how = (
-            "run the same command again to resume the sweep"
-            if args.command in ("sweep", "reproduce")
-            else f"continue with `ssoc train --resume {e.run_dir or 'RUN_DIR'}`"
-        )
-        print(f"ssoc {args.command}: {e}; {how}", file=sys.stderr)
+        print(f"ssoc {args.command}: {e}; {_resume_hint(args.command, e.run_dir)}", file=sys.stderr)
         return 143
     except BrokenPipeError:  # `ssoc presets | head`: the reader has gone; end quietly, as a SIGPIPE'd tool would
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 141
     except KeyboardInterrupt:
-        print(
-            "interrupted: the last checkpoint stands; continue with `ssoc train --resume RUN_DIR`",
-            file=sys.stderr,
-        )
+        trains = args.command in ("train", "sweep", "reproduce", "demo")
+        how = f": the last checkpoint stands; {_resume_hint(args.command)}" if trains else ""
+        print(f"ssoc {args.command}: interrupted{how}", file=sys.stderr)
         return 130
 
 

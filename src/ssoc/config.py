@@ -224,7 +224,7 @@ class Rule:
 
 def _number(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool, integer: bool) -> Rule:
     if lo is not None and hi is not None:
-        text = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+        text = f"{'(' if lo_open else '['}{lo:g}, {hi:{'d' if integer else 'g'}}{')' if hi_open else ']'}"
     elif lo is not None:
         text = f"{'>' if lo_open else '>='} {lo:g}"
     else:
@@ -243,8 +243,8 @@ def _number(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool, in
     return Rule(text, ok)
 
 
-def _int(lo: int | None = None) -> Rule:
-    return _number(lo, None, False, False, integer=True)
+def _int(lo: int | None = None, hi: int | None = None) -> Rule:
+    return _number(lo, hi, False, False, integer=True)
 
 
 def _float(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> Rule:
@@ -285,7 +285,7 @@ FIELD_RULES: dict[str, Rule] = {
     "env": _NAME,
     "algo": _choice(*ALGOS),
     "env_kwargs": _OBJECT,
-    "seed": _int(0),
+    "seed": _int(0, 2**32 - 1),  # numpy's and the envs' seeding take at most 32 bits
     "steps": _int(1),
     "device": _DEVICE,
     "threads": _int(0),  # 0: torch's default
@@ -571,11 +571,7 @@ def _coerce(name: str, value: Any) -> Any:
         raise ConfigError(f"{name} cannot be None")
     origin = typing.get_origin(base)
     if origin is tuple:
-
-        def integer(v: Any) -> bool:
-            return is_whole_number(v)
-
-        if not isinstance(value, list | tuple) or not all(integer(v) for v in value):
+        if not isinstance(value, list | tuple) or not all(is_whole_number(v) for v in value):
             raise ConfigError(f"bad value for {name}: {value!r} (expected a list of integers)")
         return tuple(int(v) for v in value)
     if origin is dict:

@@ -23,9 +23,12 @@ class TrainingStopped(RuntimeError):
     run continues exactly with ``ssoc train --resume RUN_DIR``."""
 
     def __init__(self, step: int, run_dir: str | Path | None = None) -> None:
-        super().__init__(f"stopped by SIGTERM at step {step}, checkpoint written")
+        super().__init__(step, run_dir)  # the arguments, so that a pickled copy (a sweep worker's) rebuilds as is
         self.step = step
         self.run_dir = run_dir
+
+    def __str__(self) -> str:
+        return f"stopped by SIGTERM at step {self.step}, checkpoint written"
 
 
 class BudgetBelowStep(UserError):

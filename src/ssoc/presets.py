@@ -196,6 +196,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "max_options": 2,
         "goal_terminations": True,
         "steps": 300_000,
+        "her_goal_key": "tail:3",  # read by sac-her only: `--algo sac-her` on this env's default preset works
     },
     "corridor-instruction-rays-her": {
         **_CORRIDOR_RAYS,
@@ -306,6 +307,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 # The colour and arrow tasks with range finders: their pixel presets with the rays corridor's vector settings.
 for _task, _env in (("corridor-color", "ssoc/CorridorColorRays-v0"), ("corridor-arrows", "ssoc/CorridorArrowsRays-v0")):
     PRESETS[f"{_task}-rays"] = {**PRESETS[_task], **CORRIDOR_RAYS_OVERRIDES, "env": _env}
+PRESETS["corridor-arrows-rays"]["her_goal_key"] = "tail:2"  # the arrow's goal one-hot ends the vector (sac-her)
 
 DEFAULT_PRESET_FOR_ENV = {
     "ssoc/Corridor-v0": "corridor",

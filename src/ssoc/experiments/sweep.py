@@ -84,7 +84,8 @@ def run_one(spec: RunSpec | dict, progress: bool = False) -> dict[str, Any]:
             except BudgetBelowStep as e:  # interrupted beyond a smaller budget asked now: finalised where it stands
                 cfg.steps = e.step
                 trainer = Trainer(cfg, spec.run_dir, resume=True, progress=progress)
-        except NothingToTrain:  # every option done before the budget: its summary stands
+        except NothingToTrain:  # a summary short of the budget, without agent_finished (older runs), yet every
+            # option done: run_state could not tell, the trainer can; its summary stands
             return {"spec": asdict(spec), "state": "skipped", **json.loads((spec.run_dir / "summary.json").read_text())}
     else:
         cfg = build_config(spec.preset, {**spec.overrides, "algo": spec.algo, "seed": spec.seed})
