@@ -10,7 +10,7 @@ is 0 when all agree, 1 when they differ, 2 on bad input. A run resumed from a ch
 (made before 2026-12-21) logs fewer steps into the first train/ means after that resume, unless it was made at a
 multiple of ``log_every``: those rows differ though the run is the same.
 
-    python benchmarks/same_run_check.py runs/pixels/sac/seed0 docs/evidence/pixel-composition/sac-seed0-in-progress
+    python benchmarks/same_run_check.py runs/pixels/sac/seed1 docs/evidence/pixel-composition/sac-seed1-in-progress
 """
 
 from __future__ import annotations
