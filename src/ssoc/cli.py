@@ -125,7 +125,13 @@ def build_parser() -> argparse.ArgumentParser:
 def _add_backend_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, help="number of seeds, 0..N-1 (default 5; reproduce: the experiment's)")
     p.add_argument("--steps", type=float, help="environment steps per run (default: the preset's or experiment's)")
-    p.add_argument("--jobs", type=int, default=1, help="runs in parallel (local backend; 1 torch thread each)")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="runs in parallel (local backend; 1 torch thread each, and with --jobs 1 every core: --set threads=1 "
+        "beside other work)",
+    )
     p.add_argument("--backend", choices=["local", "ray"], default="local", help="local processes (default) or Ray")
     p.add_argument("--address", help="Ray cluster address (ray backend; default: start a local instance)")
     p.add_argument("--gpus-per-run", type=float, default=0.0, help="GPU share per run (ray backend)")
