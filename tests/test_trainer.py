@@ -455,8 +455,12 @@ def test_training_stopped_survives_pickling():
     """A sweep worker's stop reaches the parent pickled: the same step, run and one-line message."""
     import pickle
 
+    from ssoc.errors import BudgetBelowStep
+
     e = pickle.loads(pickle.dumps(TrainingStopped(7, "runs/r")))
     assert (e.step, e.run_dir, str(e)) == (7, "runs/r", "stopped by SIGTERM at step 7, checkpoint written")
+    b = pickle.loads(pickle.dumps(BudgetBelowStep("a budget below the step", 30)))
+    assert (type(b), b.step, str(b)) == (BudgetBelowStep, 30, "a budget below the step")
 
 
 def test_a_run_directory_in_use_is_refused_and_left_alone(tmp_path):

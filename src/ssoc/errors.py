@@ -23,12 +23,12 @@ class TrainingStopped(RuntimeError):
     run continues exactly with ``ssoc train --resume RUN_DIR``."""
 
     def __init__(self, step: int, run_dir: str | Path | None = None) -> None:
-        super().__init__(step, run_dir)  # the arguments, so that a pickled copy (a sweep worker's) rebuilds as is
+        super().__init__(f"stopped by SIGTERM at step {step}, checkpoint written")
         self.step = step
         self.run_dir = run_dir
 
-    def __str__(self) -> str:
-        return f"stopped by SIGTERM at step {self.step}, checkpoint written"
+    def __reduce__(self) -> tuple:  # a pickled copy (a sweep worker's) rebuilds from the constructor's arguments
+        return type(self), (self.step, self.run_dir)
 
 
 class BudgetBelowStep(UserError):
@@ -37,6 +37,9 @@ class BudgetBelowStep(UserError):
     def __init__(self, message: str, step: int) -> None:
         super().__init__(message)
         self.step = step
+
+    def __reduce__(self) -> tuple:  # as TrainingStopped's: the default would call __init__(message) alone
+        return type(self), (str(self), self.step)
 
 
 class NothingToTrain(Exception):
