@@ -386,6 +386,7 @@ def test_version_and_the_rays_presets_of_every_task(capsys):
             "encoder",
             "mlp_hidden",
             "eval_every",
+            "her_goal_key",  # where the goal sits in a flat vector (a pixel env's dict names it by key)
         }
 
 
