@@ -305,9 +305,12 @@ PRESETS: dict[str, dict[str, Any]] = {
 }
 
 # The colour and arrow tasks with range finders: their pixel presets with the rays corridor's vector settings.
-for _task, _env in (("corridor-color", "ssoc/CorridorColorRays-v0"), ("corridor-arrows", "ssoc/CorridorArrowsRays-v0")):
-    PRESETS[f"{_task}-rays"] = {**PRESETS[_task], **CORRIDOR_RAYS_OVERRIDES, "env": _env}
-PRESETS["corridor-arrows-rays"]["her_goal_key"] = "tail:2"  # the arrow's goal one-hot ends the vector (sac-her)
+# The arrow task's goal one-hot ends the vector: sac-her reads it by her_goal_key (SSOC ignores the field).
+for _task, _env, _goal in (
+    ("corridor-color", "ssoc/CorridorColorRays-v0", {}),
+    ("corridor-arrows", "ssoc/CorridorArrowsRays-v0", {"her_goal_key": "tail:2"}),
+):
+    PRESETS[f"{_task}-rays"] = {**PRESETS[_task], **CORRIDOR_RAYS_OVERRIDES, "env": _env, **_goal}
 
 DEFAULT_PRESET_FOR_ENV = {
     "ssoc/Corridor-v0": "corridor",
