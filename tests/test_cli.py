@@ -298,7 +298,7 @@ def test_resume_refuses_bad_or_unresumable_settings_and_leaves_the_run_alone(tmp
     assert main(["train", "--preset", "pendulum", "--steps", "30", "--out", str(out), *TINY]) == 0
     before = _files(out)
     cases = [
-        (["--set", "gamma=0.9"], "a resumed run cannot change gamma; only bce_steps, checkpoint_every, device"),
+        (["--set", "gamma=0.9"], "cannot change gamma; only bce_steps, best_metric, checkpoint_every, device"),
         (["--set", "hidden=[16]"], "cannot change hidden;"),  # refused by field, even at the run's own value
         (["--set", "lr=1e-3", "--set", "batch_size=4"], "cannot change batch_size;"),
         (["--set", "no_such_field=1"], "unknown config field(s): no_such_field"),

@@ -10,7 +10,7 @@ import torch
 from conftest import tiny_config
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic
 from ssoc.cli import main as cli_main
-from ssoc.config import RunConfig
+from ssoc.config import ConfigError, RunConfig
 from ssoc.envs.factory import make_env
 from ssoc.errors import NonFiniteError, TrainingStopped
 from ssoc.trainer import Trainer, evaluate, finite_action, first_nonfinite_tensor, guarded_metric, load_agent
@@ -518,3 +518,97 @@ def test_the_run_directory_lock_dies_with_its_process(tmp_path):
     code = "import os, sys; from ssoc.checkpoint import RunDirLock; RunDirLock(sys.argv[1]).acquire(); os._exit(9)"
     assert subprocess.run([sys.executable, "-c", code, str(tmp_path)]).returncode == 9
     RunDirLock(tmp_path).acquire().release()
+
+
+def _eval_rows(run_dir, tag: str) -> list[tuple[int, float]]:
+    rows = csv.DictReader((run_dir / "scalars.csv").open())
+    return [(int(r["step"]), float(r["value"])) for r in rows if r["tag"] == tag]
+
+
+def test_save_best_keeps_the_agent_of_the_best_evaluation(tmp_path):
+    """best.pt holds the agent as it was at the first evaluation with the highest score: evaluated again on the same
+    fixed-seed episodes it scores exactly what the trainer logged there, and it is not the last agent."""
+    # seed 3: eval lengths 37, 38, 39, 40 (at 277), 40, 40: the best is a tie, and not the last agent
+    t, summary = run(tmp_path, "run", seed=3, steps=400, eval_every=50, save_best=True, best_metric="length")
+    d = tmp_path / "run"
+    lengths = _eval_rows(d, "eval/length")
+    assert len(lengths) >= 5
+    best_value = max(v for _, v in lengths)
+    best_step = next(s for s, v in lengths if v == best_value)  # ties keep the earlier evaluation
+    info = json.loads((d / "best.json").read_text())
+    assert (info["step"], info["metric"], info["score"]) == (best_step, "length", best_value)
+    ck = load_checkpoint(d / "best.pt")
+    assert (ck["step"], ck["algo"], ck["metric"]) == (best_step, "sac", "length") and "buffers" not in ck
+    cfg, agent, env = load_agent(d, checkpoint="best")
+    again = evaluate(agent, cfg, cfg.eval_episodes, env=env)
+    env.close()
+    assert again["length_mean"] == best_value
+    assert best_step < lengths[-1][0] and [v for _, v in lengths].count(best_value) > 1  # what this test is about
+    last = load_checkpoint(d / "checkpoint.pt")["agent"]
+    assert any(not torch.equal(a, b) for a, b in zip(_tensors(ck["agent"]), _tensors(last), strict=True))
+
+
+def _tensors(tree) -> list[torch.Tensor]:  # noqa: ANN001
+    if isinstance(tree, torch.Tensor):
+        return [tree]
+    if isinstance(tree, dict):
+        return [x for k in sorted(tree, key=str) for x in _tensors(tree[k])]
+    if isinstance(tree, list | tuple):
+        return [x for v in tree for x in _tensors(v)]
+    return []
+
+
+def test_save_best_is_off_by_default_and_needs_evaluations(tmp_path):
+    run(tmp_path, "run", eval_every=100)
+    assert not (tmp_path / "run" / "best.pt").exists() and not (tmp_path / "run" / "best.json").exists()
+    with pytest.raises(ConfigError, match="save_best needs evaluations"):
+        tiny_config(save_best=True, eval_episodes=0)
+
+
+def test_save_best_survives_a_resume(tmp_path):
+    """An interrupted and resumed run keeps the same best.pt as an uninterrupted one: the resumed trainer ranks by
+    the score stored in best.pt, and the evaluations it replays score the same, so they replace nothing."""
+    kw = dict(steps=400, eval_every=50, save_best=True, best_metric="length")
+    run(tmp_path, "full", **kw)
+    cfg = tiny_config(**kw)
+    t = Trainer(cfg, tmp_path / "cut", progress=False)
+    t.train(stop_after=230)
+    t.close()
+    stored = load_checkpoint(tmp_path / "cut" / "best.pt")["score"]
+    resumed = Trainer(cfg, tmp_path / "cut", resume=True, progress=False)
+    assert resumed.best_score == stored
+    resumed.train()
+    resumed.close()
+    full, cut = (json.loads((tmp_path / n / "best.json").read_text()) for n in ("full", "cut"))
+    assert (cut["step"], cut["score"]) == (full["step"], full["score"])
+    a, b = (load_checkpoint(tmp_path / n / "best.pt")["agent"] for n in ("full", "cut"))
+    assert all(torch.equal(x, y) for x, y in zip(_tensors(a), _tensors(b), strict=True))
+    # another best_metric on resume ranks afresh: the next evaluation replaces best.pt whatever it scores
+    again = Trainer(tiny_config(**{**kw, "steps": 450, "best_metric": "return"}), tmp_path / "cut", resume=True,
+                    progress=False)  # fmt: skip
+    assert again.best_score is None
+    again.close()
+
+
+def test_best_metric_success_rate_falls_back_to_the_return_with_a_warning(tmp_path):
+    t = Trainer(tiny_config(save_best=True, best_metric="success_rate"), tmp_path / "run", progress=False)
+    try:
+        assert t._best_score({"return_mean": -2.0, "length_mean": 7.0, "success_rate": 0.5}) == 0.5
+        with pytest.warns(UserWarning, match="reports no success"):
+            assert t._best_score({"return_mean": -2.0, "length_mean": 7.0}) == -2.0
+    finally:
+        t.close()
+
+
+def test_eval_of_the_best_checkpoint_from_the_cli(tmp_path, capsys):
+    run(tmp_path, "plain", eval_every=100)
+    assert cli_main(["eval", str(tmp_path / "plain"), "--checkpoint", "best", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "has no best.pt" in err and "save_best=true" in err and len(err.splitlines()) == 1
+    run(tmp_path, "run", eval_every=100, save_best=True)
+    d = tmp_path / "run"
+    assert cli_main(["eval", str(d), "--checkpoint", "best", "--episodes", "2", "--actions", "mean"]) == 0
+    assert json.loads((d / "eval-best-mean.json").read_text())["episodes"] == 2
+    assert not (d / "eval-mean.json").exists()
+    assert cli_main(["eval", str(d), "--checkpoint", "best", "--option-figures"]) == 2
+    assert "drop --checkpoint best" in capsys.readouterr().err

@@ -61,7 +61,7 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
         type=int,
         default=10,
         help="evaluation episodes, each with its fixed seed (default 10); the results replace RUN_DIR/eval.json "
-        "(or the --actions / --start-jitter file named below)",
+        "(or the --checkpoint / --actions / --start-jitter file named below)",
     )
     p.add_argument("--video", type=Path, help="write a video (.mp4 or .gif) of the first episode")
     p.add_argument("--device", help="cpu | cuda | cuda:N (default: the run's)")
@@ -71,6 +71,13 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
         default="config",
         help="evaluation actions: the run's rule (eval_deterministic; default), the policy mean, or sampled; "
         "with mean or sample the results go to eval-mean.json / eval-sample.json, not eval.json",
+    )
+    p.add_argument(
+        "--checkpoint",
+        choices=("last", "best"),
+        default="last",
+        help="which agent: the run's last checkpoint (default) or best.pt, its best trainer evaluation (runs trained "
+        "with --set save_best=true); with best the results go to eval-best[-ACTIONS].json",
     )
     p.add_argument(
         "--option-figures",
@@ -410,12 +417,18 @@ def cmd_eval(args: argparse.Namespace) -> int:
     if args.video is not None and args.video.suffix.lower() not in (".mp4", ".gif"):
         raise UserError(f"--video {args.video}: the video must end in .mp4 or .gif")
     check_start_jitter(args.start_jitter)  # before loading anything: the env would refuse it only in evaluate()
+    if args.option_figures and args.checkpoint == "best":  # they would replace the run's options.json
+        raise UserError("--option-figures draws the run's last checkpoint (its options.json): drop --checkpoint best")
     deterministic = {"config": None, "mean": True, "sample": False}[args.actions]
-    cfg, agent, env = load_agent(args.run_dir, args.device, eval_deterministic=deterministic)
+    cfg, agent, env = load_agent(
+        args.run_dir, args.device, eval_deterministic=deterministic, checkpoint=args.checkpoint
+    )
     env.close()
     if args.option_figures and cfg.algo != "ssoc":
         raise UserError(f"--option-figures needs an SSOC run; {args.run_dir} holds {cfg.algo!r}")
-    name = "eval" if args.actions == "config" else f"eval-{args.actions}"
+    name = "eval-best" if args.checkpoint == "best" else "eval"
+    if args.actions != "config":
+        name += f"-{args.actions}"
     if args.start_jitter:
         jittered = with_start_jitter(cfg, args.start_jitter)
         if getattr(agent, "cfg", None) is cfg:  # agents that hold the run's config (SSOC, HER) see the same starts

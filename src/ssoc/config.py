@@ -162,6 +162,11 @@ class RunConfig:
     eval_episodes: int = 5
     eval_deterministic: bool = True  # policy mean; Duckietown presets sample
     checkpoint_every: int = 10_000
+    # best.pt: the agent (weights only, no replay) at its best trainer evaluation so far, by best_metric ("return":
+    # the mean return, as SB3's EvalCallback; "length": the mean episode length, the corridor's metric;
+    # "success_rate"). Ties keep the earlier one. `ssoc eval RUN --checkpoint best` evaluates it
+    save_best: bool = False
+    best_metric: str = "return"
     log_every: int = 1000
     video_fps: int = 8
 
@@ -363,6 +368,8 @@ FIELD_RULES: dict[str, Rule] = {
     "eval_episodes": _int(0),  # 0: no final evaluation either (needs eval_every 0)
     "eval_deterministic": _BOOL,
     "checkpoint_every": _int(1),  # a final checkpoint is always written
+    "save_best": _BOOL,
+    "best_metric": _choice("return", "length", "success_rate"),
     "log_every": _int(0),  # 0: no train/ scalars
     "video_fps": _int(1),
 }
@@ -386,6 +393,8 @@ RESUMABLE_FIELDS: dict[str, str] = {
     "eval_every": "the trainer's evaluation schedule",
     "eval_episodes": "how many evaluation episodes, each with its fixed seed",
     "checkpoint_every": "when checkpoints are written (always at episode boundaries)",
+    "save_best": "whether best.pt is kept beside the checkpoint; no effect on learning",
+    "best_metric": "what best.pt ranks evaluations by (a change starts the ranking afresh at the next evaluation)",
     "log_every": "how often train/ scalars are written",
     "video_fps": "frame rate of the videos written",
     "discard_untrained_options": "SSOC: read only when an option ends without an update",
@@ -437,6 +446,8 @@ def consistency_errors(c: RunConfig) -> list[str]:
         errors.append("conv_channels, conv_kernels and conv_strides need one length (got {}, {}, {})".format(*lengths))
     if c.eval_every > 0 and c.eval_episodes < 1:
         errors.append(f"eval_every {c.eval_every} needs eval_episodes >= 1 (eval_every 0: no periodic evaluation)")
+    if c.save_best and c.eval_episodes < 1:
+        errors.append("save_best needs evaluations: eval_episodes >= 1 (best.pt is the agent at its best one)")
     if c.algo == "ssoc" and c.alpha_min >= c.init_alpha:
         errors.append(
             f"alpha_min ({c.alpha_min:g}) must be below init_alpha ({c.init_alpha:g}): every option would end at its "

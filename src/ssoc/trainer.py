@@ -11,6 +11,8 @@ Run directory::
     option{k}-end.pt SSOC: the checkpoint at the episode where option k's stop rule fired, before the refits of
                      its end (``option_end_checkpoints``); copied over checkpoint.pt in a copy of the run
                      directory, it branches the run there
+    best.pt          ``save_best``: the agent (weights only) at its best evaluation by ``best_metric``, with
+                     best.json (its step, score and evaluation); ``ssoc eval RUN --checkpoint best``
     eval.json        written by ``ssoc eval``
 
 Non-finite guard: the loop stops with :class:`ssoc.errors.NonFiniteError` (CLI exit code 3) at the first NaN or
@@ -42,6 +44,7 @@ import sys
 import threading
 import time
 import typing
+import warnings
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -68,6 +71,7 @@ from ssoc.errors import BudgetBelowStep, NonFiniteError, NothingToTrain, Trainin
 from ssoc.runinfo import run_info
 
 CHECKPOINT_FORMAT = 1
+BEST_CHECKPOINT = "best.pt"  # save_best: the agent at its best evaluation (Trainer._maybe_save_best)
 EPISODE_FIELDS = ["step", "episode", "return", "length", "success", "wall_time"]
 
 
@@ -325,6 +329,9 @@ class Trainer:
         self.wall_time = 0.0
         self.log_window: dict[str, list[float]] = defaultdict(list)  # train/ metrics since the last log row
         self.ckpt_path = self.run_dir / "checkpoint.pt"
+        self.best_path = self.run_dir / BEST_CHECKPOINT
+        self.best_score: float | None = None  # save_best: the score of the agent in best.pt, by cfg.best_metric
+        self._warned_best_metric = False
         self._eval_env: gym.Env | None = None
         resume_step = None
         self._lock = RunDirLock(self.run_dir)
@@ -343,6 +350,7 @@ class Trainer:
                     )
                 resume_step = self.step
                 self._record_resume()
+                self.best_score = self._stored_best_score()
             else:
                 if self.ckpt_path.exists():
                     raise UserError(f"{self.run_dir} already holds a run: use --resume, or another --out")
@@ -439,6 +447,52 @@ class Trainer:
         self.step, self.episode = int(ck["step"]), int(ck["episode"])
         self.last_eval, self.wall_time = int(ck["last_eval"]), float(ck["wall_time"])
         self.last_checkpoint = self.step
+
+    def _stored_best_score(self) -> float | None:
+        """On resume: the score best.pt was kept for, so that only a better evaluation replaces it (None: no
+        best.pt, save_best off, or one ranked by another best_metric, which the next evaluation replaces)."""
+        if not self.cfg.save_best or not self.best_path.is_file():
+            return None
+        best = load_checkpoint(self.best_path)
+        if best.get("metric") != self.cfg.best_metric:
+            return None
+        return float(best["score"])
+
+    def _best_score(self, res: dict[str, Any]) -> float:
+        key = {"return": "return_mean", "length": "length_mean", "success_rate": "success_rate"}[self.cfg.best_metric]
+        if key not in res:  # an env that reports no info["success"]
+            if not self._warned_best_metric:
+                warnings.warn(
+                    f"best_metric success_rate: {self.cfg.env} reports no success; best.pt is ranked by the mean "
+                    "return instead",
+                    stacklevel=2,
+                )
+                self._warned_best_metric = True
+            key = "return_mean"
+        return float(res[key])
+
+    def _maybe_save_best(self, res: dict[str, Any]) -> None:
+        """save_best: keep the agent as best.pt (atomically, with best.json beside it) when this evaluation beats
+        every earlier one of the run by cfg.best_metric; a tie keeps the earlier agent."""
+        score = self._best_score(res)
+        if self.best_score is not None and not score > self.best_score:
+            return
+        agent = self.agent.state_dict()
+        if first_nonfinite_tensor(agent) is not None:  # the next checkpoint reports it; never keep such a best
+            return
+        state = {
+            "format": CHECKPOINT_FORMAT,
+            "algo": self.cfg.algo,
+            "step": self.step,
+            "metric": self.cfg.best_metric,
+            "score": score,
+            "agent": agent,
+        }
+        save_atomic(state, self.best_path)
+        write_json_atomic(
+            self.run_dir / "best.json", {"step": self.step, "metric": self.cfg.best_metric, "score": score, "eval": res}
+        )
+        self.best_score = score
 
     def _diverged(self, what: str, step: int) -> typing.NoReturn:
         last = f"step {self.last_checkpoint}" if self.ckpt_path.is_file() else "none"
@@ -597,6 +651,8 @@ class Trainer:
         if "success_rate" in res:
             scal["success_rate"] = res["success_rate"]
         self.logger.scalars(self.step, scal, "eval/")
+        if self.cfg.save_best:
+            self._maybe_save_best(res)
         return res
 
     def close(self) -> None:
@@ -611,19 +667,32 @@ class Trainer:
 
 
 def load_agent(
-    run_dir: str | Path, device: str | None = None, eval_deterministic: bool | None = None
+    run_dir: str | Path,
+    device: str | None = None,
+    eval_deterministic: bool | None = None,
+    checkpoint: str = "last",
 ) -> tuple[RunConfig, Agent, gym.Env]:
     """Config, agent (weights from the run's checkpoint) and an environment, for evaluation.
 
-    ``eval_deterministic`` replaces the run's rule for evaluation actions (policy mean vs. sampled)."""
+    ``eval_deterministic`` replaces the run's rule for evaluation actions (policy mean vs. sampled).
+    ``checkpoint``: "last" (checkpoint.pt) or "best" (best.pt, kept by ``save_best``)."""
     run_dir = Path(run_dir)
+    if checkpoint not in ("last", "best"):
+        raise UserError(f"checkpoint {checkpoint!r}: choose last or best")
     cfg = load_run_config(run_dir)
     if device:
         cfg.device = device
     if eval_deterministic is not None:
         cfg.eval_deterministic = eval_deterministic
     setup_torch(cfg)
-    ck = load_checkpoint(run_dir / "checkpoint.pt", cfg.device)
+    path = run_dir / ("checkpoint.pt" if checkpoint == "last" else BEST_CHECKPOINT)
+    if checkpoint == "best" and not path.is_file():
+        raise CheckpointError(
+            f"{run_dir} has no {BEST_CHECKPOINT}: it is kept only by runs trained with --set save_best=true"
+        )
+    ck = load_checkpoint(path, cfg.device)
+    if ck.get("algo") != cfg.algo:
+        raise CheckpointError(f"{path} is for algo {ck.get('algo')!r}, its config.json says {cfg.algo!r}")
     env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
     agent = make_agent(cfg, env.observation_space, env.action_space)
     try:
