@@ -525,29 +525,6 @@ def _eval_rows(run_dir, tag: str) -> list[tuple[int, float]]:
     return [(int(r["step"]), float(r["value"])) for r in rows if r["tag"] == tag]
 
 
-def test_save_best_keeps_the_agent_of_the_best_evaluation(tmp_path):
-    """best.pt holds the agent as it was at the first evaluation with the highest score: evaluated again on the same
-    fixed-seed episodes it scores exactly what the trainer logged there, and it is not the last agent."""
-    # seed 3: eval lengths 37, 38, 39, 40 (at 277), 40, 40: the best is a tie, and not the last agent
-    t, summary = run(tmp_path, "run", seed=3, steps=400, eval_every=50, save_best=True, best_metric="length")
-    d = tmp_path / "run"
-    lengths = _eval_rows(d, "eval/length")
-    assert len(lengths) >= 5
-    best_value = max(v for _, v in lengths)
-    best_step = next(s for s, v in lengths if v == best_value)  # ties keep the earlier evaluation
-    info = json.loads((d / "best.json").read_text())
-    assert (info["step"], info["metric"], info["score"]) == (best_step, "length", best_value)
-    ck = load_checkpoint(d / "best.pt")
-    assert (ck["step"], ck["algo"], ck["metric"]) == (best_step, "sac", "length") and "buffers" not in ck
-    cfg, agent, env = load_agent(d, checkpoint="best")
-    again = evaluate(agent, cfg, cfg.eval_episodes, env=env)
-    env.close()
-    assert again["length_mean"] == best_value
-    assert best_step < lengths[-1][0] and [v for _, v in lengths].count(best_value) > 1  # what this test is about
-    last = load_checkpoint(d / "checkpoint.pt")["agent"]
-    assert any(not torch.equal(a, b) for a, b in zip(_tensors(ck["agent"]), _tensors(last), strict=True))
-
-
 def _tensors(tree) -> list[torch.Tensor]:  # noqa: ANN001
     if isinstance(tree, torch.Tensor):
         return [tree]
@@ -558,44 +535,175 @@ def _tensors(tree) -> list[torch.Tensor]:  # noqa: ANN001
     return []
 
 
+def _same(a, b) -> bool:  # noqa: ANN001
+    ta, tb = _tensors(a), _tensors(b)
+    return len(ta) == len(tb) and all(torch.equal(x, y) for x, y in zip(ta, tb, strict=True))
+
+
+class ScriptedEval:
+    """Stands in for ssoc.trainer.evaluate: each call scores ``score(step, call)`` as the mean length and keeps a
+    copy of the agent's state it was asked about."""
+
+    def __init__(self, score) -> None:  # noqa: ANN001
+        self.score, self.calls, self.agents = score, [], []
+
+    def __call__(self, agent, cfg, episodes, *, env=None, **kw):  # noqa: ANN001, ANN003, ANN204, ARG002
+        step = self.trainer.step
+        value = float(self.score(step, len(self.calls)))
+        self.calls.append((step, value))
+        self.agents.append({k: v.clone() if isinstance(v, torch.Tensor) else v for k, v in _flat(agent.state_dict())})
+        return {"episodes": episodes, "return_mean": 0.0, "return_std": 0.0, "length_mean": value,
+                "length_std": 0.0, "per_episode": []}  # fmt: skip
+
+
+def _flat(tree, prefix: str = ""):  # noqa: ANN001, ANN202
+    if isinstance(tree, dict):
+        for k in sorted(tree, key=str):
+            yield from _flat(tree[k], f"{prefix}{k}/")
+    elif isinstance(tree, list | tuple):
+        for i, v in enumerate(tree):
+            yield from _flat(v, f"{prefix}{i}/")
+    else:
+        yield prefix, tree
+
+
+def _scripted_trainer(monkeypatch, run_dir, score, resume: bool = False, **kw) -> tuple[Trainer, ScriptedEval]:  # noqa: ANN001
+    fake = ScriptedEval(score)
+    monkeypatch.setattr("ssoc.trainer.evaluate", fake)
+    t = Trainer(tiny_config(**kw), run_dir, resume=resume, progress=False)
+    fake.trainer = t
+    return t, fake
+
+
+BEST_KW = dict(steps=400, eval_every=25, save_best=True, best_metric="length")
+
+
+def test_save_best_keeps_the_agent_of_the_first_best_evaluation(tmp_path, monkeypatch):
+    """Scripted scores nan (never a best), 5, 9, 7, 9 (a tie), then lower: best.pt holds the agent of the third
+    evaluation, as it was then (not the last agent), and best.json names its step and score."""
+    seq = [float("nan"), 5, 9, 7, 9]
+    t, fake = _scripted_trainer(monkeypatch, tmp_path / "run", lambda step, i: seq[i] if i < len(seq) else -i,
+                                **BEST_KW)  # fmt: skip
+    t.train()
+    t.close()
+    assert len(fake.calls) > 6
+    info = json.loads((tmp_path / "run" / "best.json").read_text())
+    assert (info["step"], info["score"], info["metric"], info["ranked_by"]) == (fake.calls[2][0], 9.0, "length",
+                                                                                 "length_mean")  # fmt: skip
+    ck = load_checkpoint(tmp_path / "run" / "best.pt")
+    assert ck["step"] == fake.calls[2][0] and ck["eval_episodes"] == 1 and "buffers" not in ck
+    best = dict(_flat(ck["agent"]))
+    assert best.keys() == fake.agents[2].keys()
+    assert all(torch.equal(best[k], v) for k, v in fake.agents[2].items() if isinstance(v, torch.Tensor))
+    last = load_checkpoint(tmp_path / "run" / "checkpoint.pt")
+    assert not _same(ck["agent"], last["agent"])
+    assert json.loads(last["best"]) == {"step": fake.calls[2][0], "score": 9.0, "metric": "length",
+                                         "eval_episodes": 1}  # fmt: skip
+
+
+def test_the_best_agent_scores_again_what_was_logged(tmp_path):
+    """Without scripting: best.pt evaluated again on the same fixed-seed episodes scores the best logged length."""
+    run(tmp_path, "run", seed=3, **BEST_KW)
+    d = tmp_path / "run"
+    best_logged = max(v for _, v in _eval_rows(d, "eval/length"))
+    assert json.loads((d / "best.json").read_text())["score"] == best_logged
+    cfg, agent, env = load_agent(d, checkpoint="best")
+    again = evaluate(agent, cfg, cfg.eval_episodes, env=env)
+    env.close()
+    assert again["length_mean"] == best_logged
+
+
 def test_save_best_is_off_by_default_and_needs_evaluations(tmp_path):
     run(tmp_path, "run", eval_every=100)
     assert not (tmp_path / "run" / "best.pt").exists() and not (tmp_path / "run" / "best.json").exists()
+    assert json.loads(load_checkpoint(tmp_path / "run" / "checkpoint.pt")["best"]) is None
     with pytest.raises(ConfigError, match="save_best needs evaluations"):
         tiny_config(save_best=True, eval_episodes=0)
 
 
-def test_save_best_survives_a_resume(tmp_path):
-    """An interrupted and resumed run keeps the same best.pt as an uninterrupted one: the resumed trainer ranks by
-    the score stored in best.pt, and the evaluations it replays score the same, so they replace nothing."""
-    kw = dict(steps=400, eval_every=50, save_best=True, best_metric="length")
-    run(tmp_path, "full", **kw)
-    cfg = tiny_config(**kw)
-    t = Trainer(cfg, tmp_path / "cut", progress=False)
-    t.train(stop_after=230)
+def _peak(step: int, i: int) -> float:  # noqa: ARG001
+    return -abs(step - 260)
+
+
+def _cut(monkeypatch, tmp_path, score=_peak):  # noqa: ANN001, ANN202
+    """A run stopped at step 300 whose best.pt (an evaluation near step 260) is newer than its last checkpoint."""
+    t, _ = _scripted_trainer(monkeypatch, tmp_path / "cut", score, checkpoint_every=150, **BEST_KW)
+    t.train(stop_after=300)
     t.close()
-    stored = load_checkpoint(tmp_path / "cut" / "best.pt")["score"]
-    resumed = Trainer(cfg, tmp_path / "cut", resume=True, progress=False)
-    assert resumed.best_score == stored
+    ck = load_checkpoint(tmp_path / "cut" / "checkpoint.pt")
+    best = load_checkpoint(tmp_path / "cut" / "best.pt")
+    assert best["step"] > ck["step"]  # what these tests are about
+    return ck, best
+
+
+def test_a_resume_replaces_a_best_from_discarded_steps_as_an_uninterrupted_run(tmp_path, monkeypatch, capsys):
+    full, _ = _scripted_trainer(monkeypatch, tmp_path / "full", _peak, checkpoint_every=150, **BEST_KW)
+    full.train()
+    full.close()
+    ck, _ = _cut(monkeypatch, tmp_path)
+    record = json.loads(ck["best"])
+    capsys.readouterr()
+    resumed, _ = _scripted_trainer(monkeypatch, tmp_path / "cut", _peak, resume=True, checkpoint_every=150,
+                                   **BEST_KW)  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert "came from training after the checkpoint" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "cut" / "best.pt").exists() and not (tmp_path / "cut" / "best.json").exists()
+    assert resumed.best_score == record["score"] and record["step"] <= ck["step"]
     resumed.train()
     resumed.close()
-    full, cut = (json.loads((tmp_path / n / "best.json").read_text()) for n in ("full", "cut"))
-    assert (cut["step"], cut["score"]) == (full["step"], full["score"])
-    a, b = (load_checkpoint(tmp_path / n / "best.pt")["agent"] for n in ("full", "cut"))
-    assert all(torch.equal(x, y) for x, y in zip(_tensors(a), _tensors(b), strict=True))
-    # another best_metric on resume ranks afresh: the next evaluation replaces best.pt whatever it scores
-    again = Trainer(tiny_config(**{**kw, "steps": 450, "best_metric": "return"}), tmp_path / "cut", resume=True,
-                    progress=False)  # fmt: skip
-    assert again.best_score is None
+    a, b = (json.loads((tmp_path / n / "best.json").read_text()) for n in ("full", "cut"))
+    assert (a["step"], a["score"]) == (b["step"], b["score"])
+    assert _same(*(load_checkpoint(tmp_path / n / "best.pt")["agent"] for n in ("full", "cut")))
+
+
+def test_after_a_resume_only_a_score_above_the_checkpoints_best_writes_best_pt(tmp_path, monkeypatch):
+    """Replayed evaluations that score lower than before (another device, say) do not make a worse agent the best:
+    the ranking goes on from the best the checkpoint recorded."""
+    ck, _ = _cut(monkeypatch, tmp_path)
+    record = json.loads(ck["best"])
+    resumed, fake = _scripted_trainer(monkeypatch, tmp_path / "cut", lambda s, i: _peak(s, i) - 1000, resume=True,
+                                      checkpoint_every=150, **BEST_KW)  # fmt: skip
+    resumed.train()
+    resumed.close()
+    assert fake.calls and not (tmp_path / "cut" / "best.pt").exists()
+    resumed2, _ = _scripted_trainer(monkeypatch, tmp_path / "cut", lambda s, i: record["score"] + 1, resume=True,
+                                    checkpoint_every=150, **{**BEST_KW, "steps": 450})  # fmt: skip
+    resumed2.train()
+    resumed2.close()
+    assert json.loads((tmp_path / "cut" / "best.json").read_text())["score"] == record["score"] + 1
+
+
+def test_a_resume_with_another_ranking_starts_afresh_and_with_save_best_off_leaves_it(tmp_path, monkeypatch, capsys):
+    t, _ = _scripted_trainer(monkeypatch, tmp_path / "run", lambda s, i: 100 - i, **BEST_KW)
+    t.train()
+    t.close()
+    first = (tmp_path / "run" / "best.pt").read_bytes()
+    capsys.readouterr()
+    off, fake = _scripted_trainer(monkeypatch, tmp_path / "run", lambda s, i: 1000, resume=True,
+                                  **{**BEST_KW, "steps": 450, "save_best": False})  # fmt: skip
+    assert "save_best is off" in capsys.readouterr().err
+    off.train()
+    off.close()
+    assert fake.calls and (tmp_path / "run" / "best.pt").read_bytes() == first
+    again, _ = _scripted_trainer(monkeypatch, tmp_path / "run", lambda s, i: -1000, resume=True,
+                                 **{**BEST_KW, "steps": 500, "best_metric": "return"})  # fmt: skip
+    assert again.best_score is None  # ranked by another metric: the next evaluation replaces it, whatever it scores
+    again.train()
     again.close()
+    info = json.loads((tmp_path / "run" / "best.json").read_text())
+    assert info["metric"] == "return" and info["step"] > 450
 
 
-def test_best_metric_success_rate_falls_back_to_the_return_with_a_warning(tmp_path):
+def test_best_metric_success_rate_falls_back_to_the_return_with_a_warning(tmp_path, capsys):
     t = Trainer(tiny_config(save_best=True, best_metric="success_rate"), tmp_path / "run", progress=False)
     try:
-        assert t._best_score({"return_mean": -2.0, "length_mean": 7.0, "success_rate": 0.5}) == 0.5
-        with pytest.warns(UserWarning, match="reports no success"):
-            assert t._best_score({"return_mean": -2.0, "length_mean": 7.0}) == -2.0
+        assert t._best_score({"return_mean": -2.0, "length_mean": 7.0, "success_rate": 0.5}) == (0.5, "success_rate")
+        assert t._best_score({"return_mean": -2.0, "length_mean": 7.0}) == (-2.0, "return_mean")
+        assert t._best_score({"return_mean": -3.0, "length_mean": 7.0}) == (-3.0, "return_mean")
+        err = capsys.readouterr().err.strip().splitlines()
+        assert (
+            len(err) == 1 and err[0].startswith("warning: best_metric success_rate") and "reports no success" in err[0]
+        )
     finally:
         t.close()
 

@@ -162,9 +162,9 @@ class RunConfig:
     eval_episodes: int = 5
     eval_deterministic: bool = True  # policy mean; Duckietown presets sample
     checkpoint_every: int = 10_000
-    # best.pt: the agent (weights only, no replay) at its best trainer evaluation so far, by best_metric ("return":
-    # the mean return, as SB3's EvalCallback; "length": the mean episode length, the corridor's metric;
-    # "success_rate"). Ties keep the earlier one. `ssoc eval RUN --checkpoint best` evaluates it
+    # best.pt: the agent's state (no replay) at its best trainer evaluation so far, by best_metric, higher is
+    # better ("return": the mean return, as SB3's EvalCallback; "length": the mean episode length, the corridor's
+    # measure; "success_rate"). Ties keep the earlier one. `ssoc eval RUN --checkpoint best` evaluates it
     save_best: bool = False
     best_metric: str = "return"
     log_every: int = 1000

@@ -11,8 +11,9 @@ Run directory::
     option{k}-end.pt SSOC: the checkpoint at the episode where option k's stop rule fired, before the refits of
                      its end (``option_end_checkpoints``); copied over checkpoint.pt in a copy of the run
                      directory, it branches the run there
-    best.pt          ``save_best``: the agent (weights only) at its best evaluation by ``best_metric``, with
-                     best.json (its step, score and evaluation); ``ssoc eval RUN --checkpoint best``
+    best.pt          ``save_best``: the agent's state (networks and optimizers, no replay) at its best
+                     evaluation by ``best_metric``, with best.json (its step, score and evaluation);
+                     ``ssoc eval RUN --checkpoint best``
     eval.json        written by ``ssoc eval``
 
 Non-finite guard: the loop stops with :class:`ssoc.errors.NonFiniteError` (CLI exit code 3) at the first NaN or
@@ -44,7 +45,6 @@ import sys
 import threading
 import time
 import typing
-import warnings
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -330,7 +330,10 @@ class Trainer:
         self.log_window: dict[str, list[float]] = defaultdict(list)  # train/ metrics since the last log row
         self.ckpt_path = self.run_dir / "checkpoint.pt"
         self.best_path = self.run_dir / BEST_CHECKPOINT
-        self.best_score: float | None = None  # save_best: the score of the agent in best.pt, by cfg.best_metric
+        # save_best: the score best.pt was kept for (what a new evaluation must beat), and the record of it that
+        # each checkpoint carries ({step, score, metric, eval_episodes}; None: no best yet)
+        self.best_score: float | None = None
+        self.best_record: dict[str, Any] | None = None
         self._warned_best_metric = False
         self._eval_env: gym.Env | None = None
         resume_step = None
@@ -350,7 +353,7 @@ class Trainer:
                     )
                 resume_step = self.step
                 self._record_resume()
-                self.best_score = self._stored_best_score()
+                self.best_score = self._resume_best()
             else:
                 if self.ckpt_path.exists():
                     raise UserError(f"{self.run_dir} already holds a run: use --resume, or another --out")
@@ -411,6 +414,7 @@ class Trainer:
             "torch_rng": torch.get_rng_state(),
             # the train/ metrics since the last log row: a resumed run logs the same means as an uninterrupted one
             "log_window": json.dumps(self.log_window),
+            "best": json.dumps(self.best_record),  # save_best: the best kept so far (Trainer._resume_best)
         }
 
     def save(self) -> None:
@@ -439,6 +443,7 @@ class Trainer:
             # logged after the resume then average fewer steps (unless it was made at a multiple of log_every)
             window = json.loads(ck.get("log_window", "{}"))
             self.log_window = defaultdict(list, {str(k): [float(v) for v in vs] for k, vs in window.items()})
+            self.best_record = json.loads(ck.get("best", "null"))
         except (KeyError, RuntimeError, ValueError, TypeError, AttributeError) as e:
             raise CheckpointError(
                 f"checkpoint {self.ckpt_path} does not match this configuration: {mismatch_summary(e)}"
@@ -448,51 +453,80 @@ class Trainer:
         self.last_eval, self.wall_time = int(ck["last_eval"]), float(ck["wall_time"])
         self.last_checkpoint = self.step
 
-    def _stored_best_score(self) -> float | None:
-        """On resume: the score best.pt was kept for, so that only a better evaluation replaces it (None: no
-        best.pt, save_best off, or one ranked by another best_metric, which the next evaluation replaces)."""
-        if not self.cfg.save_best or not self.best_path.is_file():
-            return None
-        best = load_checkpoint(self.best_path)
-        if best.get("metric") != self.cfg.best_metric:
-            return None
-        return float(best["score"])
+    def _comparable(self, record: dict[str, Any] | None) -> bool:
+        """A best kept under this run's ranking: the same best_metric over the same evaluation episodes."""
+        return (
+            record is not None
+            and record.get("metric") == self.cfg.best_metric
+            and record.get("eval_episodes") == self.cfg.eval_episodes
+        )
 
-    def _best_score(self, res: dict[str, Any]) -> float:
+    def _resume_best(self) -> float | None:
+        """On resume: the score a new evaluation must beat to replace best.pt (None: rank afresh).
+
+        A best.pt from an evaluation after the checkpoint came from training this resume discards (the run was
+        stopped before its next checkpoint, or this is a branch such as an option{k}-end.pt copy): it is removed,
+        and the ranking goes on from the best the checkpoint recorded, so that a resume which replays the same
+        steps writes the same best.pt again. A best.pt at or before the checkpoint is the run's own (the final
+        evaluation comes after the last checkpoint, so it may be newer than the checkpoint's record). Another
+        best_metric or eval_episodes than it was ranked by, or save_best switched on now: rank afresh."""
+        header = None
+        if self.best_path.is_file():
+            try:
+                best = load_checkpoint(self.best_path)
+                header = {k: best.get(k) for k in ("step", "score", "metric", "eval_episodes")}
+                int(header["step"]), float(header["score"])
+            except (CheckpointError, TypeError, ValueError):
+                print(f"warning: {self.best_path} is unreadable; the next evaluation replaces it", file=sys.stderr)
+                header = None
+        if header is not None and int(header["step"]) > self.step:
+            self.best_path.unlink(missing_ok=True)
+            (self.run_dir / "best.json").unlink(missing_ok=True)
+            rec = self.best_record
+            since = f"step {rec['step']}'s score ({rec['score']:g})" if self._comparable(rec) else "the next evaluation"
+            print(
+                f"warning: {self.best_path} (step {header['step']}) came from training after the checkpoint at step "
+                f"{self.step}, which this resume discards: removed; it is written again by the first evaluation "
+                f"that beats {since}",
+                file=sys.stderr,
+            )
+            return float(rec["score"]) if self.cfg.save_best and self._comparable(rec) else None
+        if not self.cfg.save_best:
+            if header is not None:
+                print(f"warning: save_best is off: {self.best_path} (step {header['step']}) stays as it is and is "
+                      "no longer updated", file=sys.stderr)  # fmt: skip
+            return None
+        if header is None or not self._comparable(header):
+            return None
+        self.best_record = header
+        return float(header["score"])
+
+    def _best_score(self, res: dict[str, Any]) -> tuple[float, str]:
+        """This evaluation's score by cfg.best_metric, and the result field it was read from."""
         key = {"return": "return_mean", "length": "length_mean", "success_rate": "success_rate"}[self.cfg.best_metric]
         if key not in res:  # an env that reports no info["success"]
             if not self._warned_best_metric:
-                warnings.warn(
-                    f"best_metric success_rate: {self.cfg.env} reports no success; best.pt is ranked by the mean "
-                    "return instead",
-                    stacklevel=2,
-                )
+                print(f"warning: best_metric success_rate: {self.cfg.env} reports no success; best.pt is ranked by "
+                      "the mean return instead", file=sys.stderr)  # fmt: skip
                 self._warned_best_metric = True
             key = "return_mean"
-        return float(res[key])
+        return float(res[key]), key
 
     def _maybe_save_best(self, res: dict[str, Any]) -> None:
-        """save_best: keep the agent as best.pt (atomically, with best.json beside it) when this evaluation beats
-        every earlier one of the run by cfg.best_metric; a tie keeps the earlier agent."""
-        score = self._best_score(res)
-        if self.best_score is not None and not score > self.best_score:
+        """save_best: keep the agent as best.pt (atomically, then best.json beside it) when this evaluation beats
+        every earlier one of the run by cfg.best_metric; a tie keeps the earlier agent, a non-finite score never
+        counts."""
+        score, key = self._best_score(res)
+        if not math.isfinite(score) or (self.best_score is not None and not score > self.best_score):
             return
         agent = self.agent.state_dict()
         if first_nonfinite_tensor(agent) is not None:  # the next checkpoint reports it; never keep such a best
             return
-        state = {
-            "format": CHECKPOINT_FORMAT,
-            "algo": self.cfg.algo,
-            "step": self.step,
-            "metric": self.cfg.best_metric,
-            "score": score,
-            "agent": agent,
-        }
-        save_atomic(state, self.best_path)
-        write_json_atomic(
-            self.run_dir / "best.json", {"step": self.step, "metric": self.cfg.best_metric, "score": score, "eval": res}
-        )
-        self.best_score = score
+        record = {"step": self.step, "score": score, "metric": self.cfg.best_metric,
+                  "eval_episodes": self.cfg.eval_episodes}  # fmt: skip
+        save_atomic({"format": CHECKPOINT_FORMAT, "algo": self.cfg.algo, **record, "agent": agent}, self.best_path)
+        write_json_atomic(self.run_dir / "best.json", {**record, "ranked_by": key, "eval": res})
+        self.best_score, self.best_record = score, record
 
     def _diverged(self, what: str, step: int) -> typing.NoReturn:
         last = f"step {self.last_checkpoint}" if self.ckpt_path.is_file() else "none"

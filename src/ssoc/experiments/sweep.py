@@ -66,6 +66,7 @@ def run_state(run_dir: Path, steps: int | None = None) -> str:
 
 def run_one(spec: RunSpec | dict, progress: bool = False) -> dict[str, Any]:
     """Train (or resume, or skip) one run; returns its summary. Runs in a worker process."""
+    from ssoc.config import apply_overrides
     from ssoc.presets import build_config
     from ssoc.trainer import Trainer, load_run_config
 
@@ -78,6 +79,9 @@ def run_one(spec: RunSpec | dict, progress: bool = False) -> dict[str, Any]:
         cfg = load_run_config(spec.run_dir)
         if "steps" in spec.overrides:
             cfg.steps = int(spec.overrides["steps"])
+        kept = {k: spec.overrides[k] for k in RESUMED_WITH if k in spec.overrides}
+        if kept:  # asked now of a run that started without them
+            cfg = apply_overrides(cfg, kept)
         try:
             try:
                 trainer = Trainer(cfg, spec.run_dir, resume=True, progress=progress)
@@ -123,7 +127,9 @@ def plan_sweep(
 # Fields in which a run already in a sweep's folder may differ from the sweep's config: the budget (a longer
 # sweep resumes it) and settings that change neither what is learned nor what is reported.
 SWEEP_FREE_FIELDS = ("steps", "device", "threads", "eval_every", "checkpoint_every", "log_every", "video_fps",
-                     "option_end_checkpoints")  # fmt: skip
+                     "option_end_checkpoints", "save_best", "best_metric")  # fmt: skip
+# Of those, what a sweep's --set also gives a run it resumes (the others keep the run's own values)
+RESUMED_WITH = ("save_best", "best_metric")
 
 
 def check_existing_run(run_dir: Path, cfg: Any) -> None:
