@@ -197,6 +197,19 @@ def test_old_sac_config_json_is_not_warned_about_ssoc_only_fields(tmp_path, caps
     assert capsys.readouterr().err == ""
 
 
+def test_a_config_json_from_before_save_best_loads_without_a_warning(tmp_path, capsys):
+    from ssoc.trainer import load_run_config
+
+    run(tmp_path, "run", steps=60)
+    path = tmp_path / "run" / "config.json"
+    info = json.loads(path.read_text())
+    del info["config"]["save_best"], info["config"]["best_metric"]
+    path.write_text(json.dumps(info))
+    capsys.readouterr()
+    cfg = load_run_config(tmp_path / "run")
+    assert (cfg.save_best, cfg.best_metric) == (False, "return") and capsys.readouterr().err == ""
+
+
 def test_resume_counts_the_eval_schedule_from_the_final_eval(tmp_path):
     cfg = tiny_config(eval_every=120)
     t = Trainer(cfg, tmp_path / "run", progress=False)

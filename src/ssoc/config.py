@@ -524,6 +524,11 @@ LEGACY_VALUES: dict[str, Any] = {
 }
 
 
+# Fields added later whose defaults are exactly what a run that predates them did (save_best off: no best.pt), so
+# a config.json without them is not warned about (load_run_config).
+SILENT_NEW_FIELDS: frozenset[str] = frozenset({"save_best", "best_metric"})
+
+
 def field_names() -> list[str]:
     return [f.name for f in dataclasses.fields(RunConfig)]
 

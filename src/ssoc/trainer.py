@@ -65,7 +65,15 @@ from ssoc.checkpoint import (
     write_atomic,
     write_json_atomic,
 )
-from ssoc.config import LEGACY_VALUES, ConfigError, RunConfig, field_names, resume_changes, validate_config
+from ssoc.config import (
+    LEGACY_VALUES,
+    SILENT_NEW_FIELDS,
+    ConfigError,
+    RunConfig,
+    field_names,
+    resume_changes,
+    validate_config,
+)
 from ssoc.envs.factory import make_env
 from ssoc.errors import BudgetBelowStep, NonFiniteError, NothingToTrain, TrainingStopped, UserError
 from ssoc.runinfo import run_info
@@ -176,6 +184,7 @@ def load_run_config(run_dir: str | Path, *, warn: bool = True) -> RunConfig:
         raise ConfigError(f"{path}: {e}") from e
     if stored.get("algo") != "ssoc":  # the legacy fields all concern SSOC's termination learning
         missing = [k for k in missing if k not in LEGACY_VALUES]
+    missing = [k for k in missing if k not in SILENT_NEW_FIELDS]
     if missing and warn:
         told = ", ".join(f"{k}={legacy[k]!r} (as when the run was made)" if k in legacy else k for k in missing)
         print(f"warning: {path} predates config field(s) {told}; the others take today's defaults", file=sys.stderr)
