@@ -679,11 +679,44 @@ def test_after_a_resume_only_a_score_above_the_checkpoints_best_writes_best_pt(t
     resumed.train()
     resumed.close()
     assert fake.calls and not (tmp_path / "cut" / "best.pt").exists()
-    resumed2, _ = _scripted_trainer(monkeypatch, tmp_path / "cut", lambda s, i: record["score"] + 1, resume=True,
-                                    checkpoint_every=150, **{**BEST_KW, "steps": 450})  # fmt: skip
-    resumed2.train()
-    resumed2.close()
+    # a later resume finds no best.pt: it still ranks from the checkpoint's record, so a lower score writes none
+    lower, _ = _scripted_trainer(monkeypatch, tmp_path / "cut", lambda s, i: record["score"] - 1, resume=True,
+                                 checkpoint_every=150, **{**BEST_KW, "steps": 450})  # fmt: skip
+    assert lower.best_score == record["score"]
+    lower.train()
+    lower.close()
+    assert not (tmp_path / "cut" / "best.pt").exists()
+    higher, _ = _scripted_trainer(monkeypatch, tmp_path / "cut", lambda s, i: record["score"] + 1, resume=True,
+                                  checkpoint_every=150, **{**BEST_KW, "steps": 500})  # fmt: skip
+    higher.train()
+    higher.close()
     assert json.loads((tmp_path / "cut" / "best.json").read_text())["score"] == record["score"] + 1
+
+
+def test_the_checkpoint_records_a_best_found_by_the_final_evaluation(tmp_path, monkeypatch):
+    t, fake = _scripted_trainer(monkeypatch, tmp_path / "run", lambda s, i: i, **BEST_KW)  # the last one is best
+    t.train()
+    t.close()
+    best = json.loads((tmp_path / "run" / "best.json").read_text())
+    assert best["step"] == 400 and best["score"] == len(fake.calls) - 1
+    ck = load_checkpoint(tmp_path / "run" / "checkpoint.pt")
+    assert json.loads(ck["best"]) == {k: best[k] for k in ("step", "score", "metric", "eval_episodes")}
+
+
+def test_an_unreadable_best_pt_is_replaced_by_an_evaluation_that_beats_the_record(tmp_path, monkeypatch, capsys):
+    t, _ = _scripted_trainer(monkeypatch, tmp_path / "run", lambda s, i: 100 - i, **BEST_KW)
+    t.train()
+    t.close()
+    (tmp_path / "run" / "best.pt").write_bytes(b"not a checkpoint")
+    capsys.readouterr()
+    again, _ = _scripted_trainer(monkeypatch, tmp_path / "run", lambda s, i: 50, resume=True,
+                                 **{**BEST_KW, "steps": 450})  # fmt: skip
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "is unreadable (" in err[0] and "beats step" in err[0] and "score (100)" in err[0]
+    assert again.best_score == 100
+    again.train()
+    again.close()
+    assert (tmp_path / "run" / "best.pt").read_bytes() == b"not a checkpoint"  # 50 beats nothing
 
 
 def test_a_resume_with_another_ranking_starts_afresh_and_with_save_best_off_leaves_it(tmp_path, monkeypatch, capsys):
@@ -733,3 +766,28 @@ def test_eval_of_the_best_checkpoint_from_the_cli(tmp_path, capsys):
     assert not (d / "eval-mean.json").exists()
     assert cli_main(["eval", str(d), "--checkpoint", "best", "--option-figures"]) == 2
     assert "drop --checkpoint best" in capsys.readouterr().err
+
+
+def test_a_branch_that_reruns_an_options_end_drops_a_best_pt_made_after_that_end(tmp_path, monkeypatch, capsys):
+    """An option{k}-end.pt branch resumes at the step where the option's end (its refits) is still to run. A best.pt
+    of that same step that its checkpoint does not record was evaluated after the end the branch reruns: removed."""
+    from ssoc.agents.sac import SACAgent
+    from ssoc.checkpoint import save_atomic
+
+    t, _ = _scripted_trainer(monkeypatch, tmp_path / "run", lambda s, i: i, **BEST_KW)  # the final eval is best
+    t.train()
+    t.close()
+    ck = load_checkpoint(tmp_path / "run" / "checkpoint.pt")
+    best = json.loads(ck["best"])
+    assert best["step"] == ck["step"] == 400
+    # the checkpoint as an option's end would have left it: written before the final evaluation's best
+    earlier = json.loads((tmp_path / "run" / "best.json").read_text())
+    save_atomic({**ck, "best": json.dumps({**best, "step": 380, "score": earlier["score"] - 1})},
+                tmp_path / "run" / "checkpoint.pt")  # fmt: skip
+    monkeypatch.setattr(SACAgent, "option_end_pending", True, raising=False)
+    capsys.readouterr()
+    branch, _ = _scripted_trainer(monkeypatch, tmp_path / "run", lambda s, i: 0, resume=True,
+                                  **{**BEST_KW, "steps": 450})  # fmt: skip
+    branch.close()
+    assert "came from training after the checkpoint at step 400" in capsys.readouterr().err
+    assert not (tmp_path / "run" / "best.pt").exists() and branch.best_score == earlier["score"] - 1

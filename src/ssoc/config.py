@@ -391,7 +391,7 @@ RESUMABLE_FIELDS: dict[str, str] = {
     "gradient_steps": "updates per environment step, read at each step (sac-her re-plans its PER schedule)",
     "bce_steps": "SSOC's refit of beta at an option's end: a fresh optimizer and fresh rollouts each time",
     "eval_every": "the trainer's evaluation schedule",
-    "eval_episodes": "how many evaluation episodes, each with its fixed seed",
+    "eval_episodes": "how many evaluation episodes, each with its fixed seed (save_best then ranks afresh)",
     "checkpoint_every": "when checkpoints are written (always at episode boundaries)",
     "save_best": "whether best.pt is kept beside the checkpoint; no effect on learning",
     "best_metric": "what best.pt ranks evaluations by (a change starts the ranking afresh at the next evaluation)",

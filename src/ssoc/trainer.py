@@ -473,42 +473,53 @@ class Trainer:
     def _resume_best(self) -> float | None:
         """On resume: the score a new evaluation must beat to replace best.pt (None: rank afresh).
 
-        A best.pt from an evaluation after the checkpoint came from training this resume discards (the run was
-        stopped before its next checkpoint, or this is a branch such as an option{k}-end.pt copy): it is removed,
-        and the ranking goes on from the best the checkpoint recorded, so that a resume which replays the same
-        steps writes the same best.pt again. A best.pt at or before the checkpoint is the run's own (the final
-        evaluation comes after the last checkpoint, so it may be newer than the checkpoint's record). Another
-        best_metric or eval_episodes than it was ranked by, or save_best switched on now: rank afresh."""
+        The checkpoint records the best kept when it was written. A best.pt from an evaluation after the
+        checkpoint came from steps this resume discards (the run was stopped before its next checkpoint, or this
+        is a branch such as an option{k}-end.pt copy; at the checkpoint's own step too when the branch reruns an
+        option's end, unless it is the recorded one): it is removed, and the ranking goes on from the checkpoint's
+        record, so that a resume which replays the same steps writes the same best.pt again and one whose replay
+        scores lower keeps no worse agent. So does a missing or unreadable best.pt. A best.pt at or before the
+        checkpoint is the run's own. A record or best.pt ranked by another best_metric or eval_episodes: rank
+        afresh. With save_best off nothing is ranked, and a best.pt of the run's own steps stays."""
+        cfg, rec = self.cfg, self.best_record
+        rec = rec if self._comparable(rec) else None
+        beat = f"the first evaluation that beats step {rec['step']}'s score ({rec['score']:g})" if rec else (
+            "the next evaluation")  # fmt: skip
         header = None
         if self.best_path.is_file():
             try:
                 best = load_checkpoint(self.best_path)
                 header = {k: best.get(k) for k in ("step", "score", "metric", "eval_episodes")}
-                int(header["step"]), float(header["score"])
-            except (CheckpointError, TypeError, ValueError):
-                print(f"warning: {self.best_path} is unreadable; the next evaluation replaces it", file=sys.stderr)
+                header["step"], header["score"] = int(header["step"]), float(header["score"])
+            except (CheckpointError, TypeError, ValueError) as e:
+                then = f"{beat} replaces it" if cfg.save_best else "save_best is off: it stays as it is"
+                print(f"warning: {self.best_path} is unreadable ({e}); {then}", file=sys.stderr)
+                return float(rec["score"]) if cfg.save_best and rec else None
+        if header is not None:
+            recorded = rec is not None and (rec["step"], rec["score"]) == (header["step"], header["score"])
+            rerun_end = getattr(self.agent, "option_end_pending", False) and header["step"] == self.step
+            if header["step"] > self.step or (rerun_end and not recorded):
+                self.best_path.unlink(missing_ok=True)
+                (self.run_dir / "best.json").unlink(missing_ok=True)
+                then = f"{beat} writes it again" if cfg.save_best else "save_best is off: no new one is kept"
+                print(f"warning: {self.best_path} (step {header['step']}) came from training after the checkpoint "
+                      f"at step {self.step}, which this resume discards: removed; {then}", file=sys.stderr)  # fmt: skip
                 header = None
-        if header is not None and int(header["step"]) > self.step:
-            self.best_path.unlink(missing_ok=True)
-            (self.run_dir / "best.json").unlink(missing_ok=True)
-            rec = self.best_record
-            since = f"step {rec['step']}'s score ({rec['score']:g})" if self._comparable(rec) else "the next evaluation"
-            print(
-                f"warning: {self.best_path} (step {header['step']}) came from training after the checkpoint at step "
-                f"{self.step}, which this resume discards: removed; it is written again by the first evaluation "
-                f"that beats {since}",
-                file=sys.stderr,
-            )
-            return float(rec["score"]) if self.cfg.save_best and self._comparable(rec) else None
-        if not self.cfg.save_best:
+        if not cfg.save_best:
             if header is not None:
                 print(f"warning: save_best is off: {self.best_path} (step {header['step']}) stays as it is and is "
                       "no longer updated", file=sys.stderr)  # fmt: skip
             return None
-        if header is None or not self._comparable(header):
+        if header is None:  # none, or removed above: the checkpoint's record stands
+            return float(rec["score"]) if rec else None
+        if not self._comparable(header):
+            print(f"warning: {self.best_path} was ranked by {header['metric']} over {header['eval_episodes']} "
+                  f"evaluation episodes, this run ranks by {cfg.best_metric} over {cfg.eval_episodes}: the next "
+                  "evaluation replaces it", file=sys.stderr)  # fmt: skip
+            self.best_record = None
             return None
         self.best_record = header
-        return float(header["score"])
+        return header["score"]
 
     def _best_score(self, res: dict[str, Any]) -> tuple[float, str]:
         """This evaluation's score by cfg.best_metric, and the result field it was read from."""
@@ -660,7 +671,10 @@ class Trainer:
             "agent_finished": bool(self.agent.finished),  # SSOC: every option done before the step budget
         }
         if cfg.eval_episodes:
+            kept = self.best_record
             summary["final_eval"] = self.run_eval()
+            if self.best_record != kept:  # save_best: the final evaluation is the best; the checkpoint records it
+                self.save()
         self.logger.close()
         write_json_atomic(self.run_dir / "summary.json", summary)
         return summary
@@ -730,9 +744,13 @@ def load_agent(
     setup_torch(cfg)
     path = run_dir / ("checkpoint.pt" if checkpoint == "last" else BEST_CHECKPOINT)
     if checkpoint == "best" and not path.is_file():
-        raise CheckpointError(
-            f"{run_dir} has no {BEST_CHECKPOINT}: it is kept only by runs trained with --set save_best=true"
+        why = (
+            "none is kept now (a resume removes one made in the steps it discards, until an evaluation beats the "
+            "best its checkpoint recorded)"
+            if cfg.save_best
+            else "it is kept only by runs trained with --set save_best=true"
         )
+        raise CheckpointError(f"{run_dir} has no {BEST_CHECKPOINT}: {why}")
     ck = load_checkpoint(path, cfg.device)
     if ck.get("algo") != cfg.algo:
         raise CheckpointError(f"{path} is for algo {ck.get('algo')!r}, its config.json says {cfg.algo!r}")
