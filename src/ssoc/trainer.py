@@ -339,9 +339,8 @@ class Trainer:
         self.log_window: dict[str, list[float]] = defaultdict(list)  # train/ metrics since the last log row
         self.ckpt_path = self.run_dir / "checkpoint.pt"
         self.best_path = self.run_dir / BEST_CHECKPOINT
-        # save_best: the score best.pt was kept for (what a new evaluation must beat), and the record of it that
-        # each checkpoint carries ({step, score, metric, eval_episodes}; None: no best yet)
-        self.best_score: float | None = None
+        # save_best: the best kept so far, as each checkpoint carries it ({step, score, metric, eval_episodes};
+        # None: no best yet); best_score derives from it
         self.best_record: dict[str, Any] | None = None
         self._warned_best_metric = False
         self._eval_env: gym.Env | None = None
@@ -362,7 +361,7 @@ class Trainer:
                     )
                 resume_step = self.step
                 self._record_resume()
-                self.best_score = self._resume_best()
+                self._resume_best()
             else:
                 if self.ckpt_path.exists():
                     raise UserError(f"{self.run_dir} already holds a run: use --resume, or another --out")
@@ -470,8 +469,15 @@ class Trainer:
             and record.get("eval_episodes") == self.cfg.eval_episodes
         )
 
-    def _resume_best(self) -> float | None:
-        """On resume: the score a new evaluation must beat to replace best.pt (None: rank afresh).
+    @property
+    def best_score(self) -> float | None:
+        """The score a new evaluation must beat to replace best.pt (None: rank afresh): the recorded best's, if
+        save_best is on and the record was ranked as this run ranks."""
+        rec = self.best_record
+        return float(rec["score"]) if self.cfg.save_best and self._comparable(rec) else None
+
+    def _resume_best(self) -> None:
+        """On resume: settle best.pt and the record against the checkpoint (which best_score then derives from).
 
         The checkpoint records the best kept when it was written. A best.pt from an evaluation after the
         checkpoint came from steps this resume discards (the run was stopped before its next checkpoint, or this
@@ -494,7 +500,7 @@ class Trainer:
             except (CheckpointError, TypeError, ValueError) as e:
                 then = f"{beat} replaces it" if cfg.save_best else "save_best is off: it stays as it is"
                 print(f"warning: {self.best_path} is unreadable ({e}); {then}", file=sys.stderr)
-                return float(rec["score"]) if cfg.save_best and rec else None
+                return  # the checkpoint's record stands
         if header is not None:
             recorded = rec is not None and (rec["step"], rec["score"]) == (header["step"], header["score"])
             rerun_end = getattr(self.agent, "option_end_pending", False) and header["step"] == self.step
@@ -509,17 +515,16 @@ class Trainer:
             if header is not None:
                 print(f"warning: save_best is off: {self.best_path} (step {header['step']}) stays as it is and is "
                       "no longer updated", file=sys.stderr)  # fmt: skip
-            return None
+            return
         if header is None:  # none, or removed above: the checkpoint's record stands
-            return float(rec["score"]) if rec else None
+            return
         if not self._comparable(header):
             print(f"warning: {self.best_path} was ranked by {header['metric']} over {header['eval_episodes']} "
                   f"evaluation episodes, this run ranks by {cfg.best_metric} over {cfg.eval_episodes}: the next "
                   "evaluation replaces it", file=sys.stderr)  # fmt: skip
             self.best_record = None
-            return None
+            return
         self.best_record = header
-        return header["score"]
 
     def _best_score(self, res: dict[str, Any]) -> tuple[float, str]:
         """This evaluation's score by cfg.best_metric, and the result field it was read from."""
@@ -537,7 +542,8 @@ class Trainer:
         every earlier one of the run by cfg.best_metric; a tie keeps the earlier agent, a non-finite score never
         counts."""
         score, key = self._best_score(res)
-        if not math.isfinite(score) or (self.best_score is not None and not score > self.best_score):
+        best = self.best_score
+        if not math.isfinite(score) or (best is not None and not score > best):
             return
         agent = self.agent.state_dict()
         if first_nonfinite_tensor(agent) is not None:  # the next checkpoint reports it; never keep such a best
@@ -546,7 +552,7 @@ class Trainer:
                   "eval_episodes": self.cfg.eval_episodes}  # fmt: skip
         save_atomic({"format": CHECKPOINT_FORMAT, "algo": self.cfg.algo, **record, "agent": agent}, self.best_path)
         write_json_atomic(self.run_dir / "best.json", {**record, "ranked_by": key, "eval": res})
-        self.best_score, self.best_record = score, record
+        self.best_record = record
 
     def _diverged(self, what: str, step: int) -> typing.NoReturn:
         last = f"step {self.last_checkpoint}" if self.ckpt_path.is_file() else "none"
