@@ -168,15 +168,21 @@ def test_a_checkpoint_that_does_not_fit_its_config_is_one_line_error(tmp_path):
     assert "size mismatch" in message or "Missing key" in message or "Unexpected key" in message
 
 
+def _drop_config_fields(run_dir, *names: str) -> None:  # noqa: ANN001
+    """Make ``run_dir/config.json`` look like one written before the fields ``names`` existed."""
+    path = run_dir / "config.json"
+    info = json.loads(path.read_text())
+    for name in names:
+        del info["config"][name]
+    path.write_text(json.dumps(info))
+
+
 def test_old_config_json_resumes_with_the_behaviour_it_had(tmp_path, capsys):
     from ssoc.trainer import load_run_config
 
     run(tmp_path, "run", algo="ssoc", steps=60)
-    path = tmp_path / "run" / "config.json"
-    info = json.loads(path.read_text())
-    assert info["config"]["beta_td_next_action"] == "policy"  # today's default
-    del info["config"]["beta_td_next_action"], info["config"]["t_min"]
-    path.write_text(json.dumps(info))
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["config"]["beta_td_next_action"] == "policy"
+    _drop_config_fields(tmp_path / "run", "beta_td_next_action", "t_min")
     cfg = load_run_config(tmp_path / "run")
     assert cfg.beta_td_next_action == "stored"  # a run made before the field existed used the stored action
     assert cfg.t_min == 0  # no legacy value: today's default
@@ -188,10 +194,7 @@ def test_old_sac_config_json_is_not_warned_about_ssoc_only_fields(tmp_path, caps
     from ssoc.trainer import load_run_config
 
     run(tmp_path, "run", steps=60)
-    path = tmp_path / "run" / "config.json"
-    info = json.loads(path.read_text())
-    del info["config"]["beta_td_next_action"], info["config"]["beta_td_on_all_steps"]
-    path.write_text(json.dumps(info))
+    _drop_config_fields(tmp_path / "run", "beta_td_next_action", "beta_td_on_all_steps")
     capsys.readouterr()
     assert load_run_config(tmp_path / "run").algo == "sac"
     assert capsys.readouterr().err == ""
@@ -201,10 +204,7 @@ def test_a_config_json_from_before_save_best_loads_without_a_warning(tmp_path, c
     from ssoc.trainer import load_run_config
 
     run(tmp_path, "run", steps=60)
-    path = tmp_path / "run" / "config.json"
-    info = json.loads(path.read_text())
-    del info["config"]["save_best"], info["config"]["best_metric"]
-    path.write_text(json.dumps(info))
+    _drop_config_fields(tmp_path / "run", "save_best", "best_metric")
     capsys.readouterr()
     cfg = load_run_config(tmp_path / "run")
     assert (cfg.save_best, cfg.best_metric) == (False, "return") and capsys.readouterr().err == ""
