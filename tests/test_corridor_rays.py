@@ -564,3 +564,16 @@ def test_start_heading_jitter_turns_the_start_within_its_bound():
     for bad in (-1.0, 46.0, True, "3"):
         with pytest.raises(ValueError, match="start_heading_jitter_deg must be a number in"):
             gym.make("ssoc/CorridorRays-v0", start_heading_jitter_deg=bad)
+
+
+def test_vehicle_from_a_json_dict_drives_faster():
+    """env_kwargs come from JSON: ``vehicle`` may be a dict of VehicleParams fields; a bad field is a ValueError."""
+    fast = gym.make("ssoc/CorridorRays-v0", vehicle={"speed": 4.0})
+    slow = gym.make("ssoc/CorridorRays-v0")
+    for env in (fast, slow):
+        env.reset(seed=0)
+        env.step(np.zeros(1, np.float32))
+    assert fast.unwrapped.vehicle.speed == 4.0
+    assert fast.unwrapped._distance == pytest.approx(2 * slow.unwrapped._distance)
+    with pytest.raises(ValueError, match="vehicle"):
+        gym.make("ssoc/CorridorRays-v0", vehicle={"sped": 4.0})

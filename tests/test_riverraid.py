@@ -169,3 +169,30 @@ def test_bad_actions_are_refused_and_the_episode_goes_on(env, bad):
         env.step(bad)
     for good in (np.int64(1), np.array(2), 3.0):  # integer-valued numbers of any type are fine
         env.step(good)
+
+
+def test_ram_observation_is_the_consoles_ram_and_the_game_is_the_same():
+    """ssoc/RiverRaidRAM-v0: the 128 RAM bytes / 255 after each step; with the same seed and actions the same
+    episode as the image version (same crash step, same score), since only the observation differs."""
+    ram = gym.make("ssoc/RiverRaidRAM-v0")
+    img = gym.make("ssoc/RiverRaid-v0")
+    assert ram.observation_space == gym.spaces.Box(0.0, 1.0, (128,), np.float32)
+    assert ram.action_space == img.action_space == gym.spaces.Discrete(6)
+    assert make_env("ssoc/RiverRaidRAM-v0", frame_stack=4).observation_space.shape == (128,)  # vectors: no stack
+    obs, _ = ram.reset(seed=3)
+    img.reset(seed=3)
+    assert obs.dtype == np.float32 and obs.shape == (128,) and 0.0 <= obs.min() and obs.max() <= 1.0
+    rng = np.random.default_rng(0)
+    for _ in range(3000):
+        a = int(rng.integers(6))
+        obs, r, term, _, info = ram.step(a)
+        _, r_img, term_img, _, info_img = img.step(a)
+        assert np.array_equal(np.round(obs * 255).astype(np.uint8), ram.unwrapped.ale.getRAM())
+        assert (r, term, info["score"]) == (r_img, term_img, info_img["score"])
+        if term:
+            break
+    assert term and r == -1.0 and obs[CRASH_RAM_INDEX] > 0
+    with pytest.raises(ValueError, match="observation"):
+        RiverRaidEnv(observation="pixels")
+    ram.close()
+    img.close()

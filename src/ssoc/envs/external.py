@@ -4,7 +4,8 @@ The ids are always registered, with string entry points, so importing this modul
 nor the simulator. Making an id whose extra is not installed raises :class:`MissingExtraError`, a one-line
 message with the install command (the CLI prints it and exits with code 2).
 
-- ``ssoc/RiverRaid-v0``: extra ``atari`` (``pip install -e ".[atari]"``), see :mod:`ssoc.envs.riverraid`.
+- ``ssoc/RiverRaid-v0``, ``ssoc/RiverRaidRAM-v0`` (the console's 128-byte RAM as the observation): extra
+  ``atari`` (``pip install -e ".[atari]"``), see :mod:`ssoc.envs.riverraid`.
 - ``ssoc/Duckietown-v0``, ``ssoc/DuckietownArrows-v0``: the simulator pins an old numpy, so it lives in its own
   virtualenv, ``make duckietown`` -> ``.venv-duckietown``; see :mod:`ssoc.envs.duckietown` and ``docs/envs.md``.
 """
@@ -32,10 +33,12 @@ class MissingExtraError(UserError, ImportError):
 EXTERNAL_IDS: dict[str, tuple[str, int]] = {
     # 27 000 agent steps = 108 000 emulator frames, the ALE v5 episode cap.
     "ssoc/RiverRaid-v0": ("ssoc.envs.riverraid:RiverRaidEnv", 27_000),
+    "ssoc/RiverRaidRAM-v0": ("ssoc.envs.riverraid:RiverRaidEnv", 27_000),
     "ssoc/Duckietown-v0": ("ssoc.envs.duckietown:DuckietownEnv", 1500),
     "ssoc/DuckietownArrows-v0": ("ssoc.envs.duckietown:DuckietownArrowsEnv", 500),
 }
+_KWARGS: dict[str, dict] = {"ssoc/RiverRaidRAM-v0": {"observation": "ram"}}
 
 for _id, (_entry, _steps) in EXTERNAL_IDS.items():
     if _id not in registry:
-        register(id=_id, entry_point=_entry, max_episode_steps=_steps)
+        register(id=_id, entry_point=_entry, max_episode_steps=_steps, kwargs=_KWARGS.get(_id, {}))

@@ -29,6 +29,9 @@ What differs from ``ALE/Riverraid-v5`` (see ``docs/envs.md``):
   always reaches the same first flight frame), so without sticky actions an open-loop action sequence could
   score arbitrarily well; sticky actions are the ALE's recommended way to prevent that, and they replace no-op
   starts in that protocol. ``repeat_action_probability=0.0, noop_max=30`` gives the Mnih et al. protocol.
+- **RAM observations** (``observation="ram"``, id ``ssoc/RiverRaidRAM-v0``): the console's 128 bytes of RAM after
+  the agent step, scaled to [0, 1] (``Box(0, 1, (128,), float32)``), for an MLP; no screen is read or resized on
+  the step path. Actions, reward, crash signal, start and stochasticity are those of the image version.
 - **Time limit**: the id is registered with ``max_episode_steps=27_000`` (108 000 frames, the v5 cap).
 """
 
@@ -43,11 +46,12 @@ from gymnasium import spaces
 
 from ssoc.envs.external import ATARI_INSTALL, MissingExtraError
 
-__all__ = ["ACTION_NAMES", "ALE_ACTIONS", "CRASH_RAM_INDEX", "RiverRaidEnv"]
+__all__ = ["ACTION_NAMES", "ALE_ACTIONS", "CRASH_RAM_INDEX", "OBSERVATIONS", "RiverRaidEnv"]
 
 ALE_ACTIONS: tuple[int, ...] = (0, 1, 3, 4, 11, 12)
 ACTION_NAMES: tuple[str, ...] = ("NOOP", "FIRE", "RIGHT", "LEFT", "RIGHTFIRE", "LEFTFIRE")
 CRASH_RAM_INDEX = 70
+OBSERVATIONS = ("image", "ram")
 _FIRE = 1
 _START_FRAMES = 2000  # the opening scroll takes ~80 frames; this is only a guard against a broken ROM
 
@@ -92,6 +96,7 @@ class RiverRaidEnv(gym.Env):
         screen_size: side of the square observation (84).
         repeat_action_probability: ALE sticky-action probability, applied per emulator frame (0.25).
         noop_max: at most this many NOOP agent steps after the plane starts flying (0: none).
+        observation: ``"image"`` (84x84 gray screens) or ``"ram"`` (the 128 RAM bytes / 255).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 15}
@@ -103,7 +108,12 @@ class RiverRaidEnv(gym.Env):
         screen_size: int = 84,
         repeat_action_probability: float = 0.25,
         noop_max: int = 0,
+        observation: str = "image",
     ) -> None:
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        self.observation = observation
+        self._ram_obs = observation == "ram"
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if frame_skip < 1:
@@ -130,7 +140,10 @@ class RiverRaidEnv(gym.Env):
         self._noop = legal[0]
 
         self.action_space = spaces.Discrete(len(ALE_ACTIONS))
-        self.observation_space = spaces.Box(0, 255, shape=(self.screen_size, self.screen_size, 1), dtype=np.uint8)
+        if self._ram_obs:
+            self.observation_space = spaces.Box(0.0, 1.0, shape=(int(self.ale.getRAMSize()),), dtype=np.float32)
+        else:
+            self.observation_space = spaces.Box(0, 255, shape=(self.screen_size, self.screen_size, 1), dtype=np.uint8)
         h, w = self.ale.getScreenDims()
         self._frames = np.zeros((2, h, w), dtype=np.uint8)  # the last two emulator frames (ring)
         self._last = 0  # index of the newest frame in the ring
@@ -156,8 +169,9 @@ class RiverRaidEnv(gym.Env):
     def _act(self, action: Any) -> tuple[float, bool]:
         """One emulator frame: (game reward, crashed on this frame)."""
         r = float(self.ale.act(action))
-        self._last ^= 1
-        self.ale.getScreenGrayscale(self._frames[self._last])
+        if not self._ram_obs:
+            self._last ^= 1
+            self.ale.getScreenGrayscale(self._frames[self._last])
         b = self._crash_byte()
         crashed = False
         if b == 0:
@@ -168,6 +182,8 @@ class RiverRaidEnv(gym.Env):
         return r, crashed
 
     def _observation(self) -> np.ndarray:
+        if self._ram_obs:
+            return self._ram.astype(np.float32) / 255.0  # _ram holds the RAM read after the last frame
         pooled = np.maximum(self._frames[0], self._frames[1])
         small = self._cv2.resize(pooled, (self.screen_size, self.screen_size), interpolation=self._cv2.INTER_AREA)
         return small[:, :, None]

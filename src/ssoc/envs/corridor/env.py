@@ -92,7 +92,7 @@ class CorridorEnv(gym.Env):
         render_size: ``render()`` size ``(height, width)``.
         rgb: RGB observations instead of gray (default: the variant's).
         fov_deg: horizontal field of view of the camera in degrees.
-        vehicle: kinematic constants (:class:`VehicleParams`).
+        vehicle: kinematic constants (:class:`VehicleParams`, or a dict of its fields as JSON env_kwargs give).
         start: ``"random"`` (uniform over the layout's ``S`` cells, per reset) or an index into them.
         layout_seeds: with ``layout="random"``: None draws a fresh seed from the env's RNG at each
             reset; a sequence draws one of its seeds (e.g. train on ``range(100)``, test on
@@ -128,7 +128,7 @@ class CorridorEnv(gym.Env):
         render_size: tuple[int, int] = (240, 426),
         rgb: bool | None = None,
         fov_deg: float = 90.0,
-        vehicle: VehicleParams | None = None,
+        vehicle: VehicleParams | dict[str, float] | None = None,
         start: str | int = "random",
         layout_seeds: Sequence[int] | None = None,
         layout_kwargs: dict[str, Any] | None = None,
@@ -168,8 +168,13 @@ class CorridorEnv(gym.Env):
         self.ray_angles = np.radians(self.fov_deg / 2 - (i + 0.5) * self.fov_deg / self.n_rays)
         """Ray angles relative to the heading (radians, counter-clockwise positive; ray 0 leftmost)."""
         self._fan = RayFan(self.ray_angles, self.ray_range)
+        if isinstance(vehicle, dict):  # from JSON env_kwargs, e.g. {"vehicle": {"speed": 3.0}}
+            try:
+                vehicle = VehicleParams(**vehicle)
+            except TypeError as e:
+                raise ValueError(f"vehicle: {e}") from e
         if vehicle is not None and not isinstance(vehicle, VehicleParams):
-            raise TypeError(f"vehicle must be a VehicleParams, got {type(vehicle).__name__}")
+            raise TypeError(f"vehicle must be a VehicleParams or a dict of its fields, got {type(vehicle).__name__}")
         self.vehicle = vehicle or VehicleParams()
         self.rgb = self.default_rgb if rgb is None else bool(rgb)
         if not (start == "random" or (isinstance(start, int | np.integer) and not isinstance(start, bool))):
