@@ -64,7 +64,7 @@ from typing import Any
 
 import numpy as np
 
-from ssoc.config import with_start_jitter
+from ssoc.config import heldout_env_kwargs, with_start_jitter
 from ssoc.errors import UserError, run_script
 from ssoc.nets import plain_paths
 from ssoc.oracle import TerminationOracle, roc_auc, snapshot
@@ -460,8 +460,9 @@ def main() -> None:
     ap.add_argument(
         "--start-jitter",
         type=float,
-        default=0.0,
-        help="corridor family: turn each start heading by a seeded uniform draw in +-this many degrees (0: off)",
+        default=None,
+        help="corridor family: turn each start heading by a seeded uniform draw in +-this many degrees (0: the "
+        "paper's fixed starts; default: the run's eval_start_jitter_deg)",
     )
     ap.add_argument("--plain-paths", action="store_true", help="encoders' plain paths (no acting cache)")
     ap.add_argument("--threshold", type=float, help="evaluate with this beta_threshold instead of the run's")
@@ -488,7 +489,7 @@ def measure(args: argparse.Namespace) -> None:
         if args.threshold is not None:
             cfg = dataclasses.replace(cfg, beta_threshold=args.threshold)
             agent.cfg = cfg
-        if args.start_jitter:
+        if args.start_jitter is not None:
             cfg = with_start_jitter(cfg, args.start_jitter)
             agent.cfg = cfg
         if cfg.algo != "ssoc":
@@ -528,7 +529,7 @@ def measure(args: argparse.Namespace) -> None:
         if args.refit_earlier_betas:
             entry["refit_earlier_betas"] = refit
         entry["beta_threshold"] = cfg.beta_threshold
-        entry["start_heading_jitter_deg"] = args.start_jitter
+        entry["start_heading_jitter_deg"] = heldout_env_kwargs(cfg).get("start_heading_jitter_deg", 0.0)
         entry["plain_paths"] = args.plain_paths
         rules = {"both": (True, False), "mean": (True,), "sampled": (False,)}[args.actions]
         entry["prefixes"] = prefix_rows(agent, cfg, episodes, args.selection, rules)

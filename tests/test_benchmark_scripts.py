@@ -74,7 +74,7 @@ def test_option_prefixes_with_jittered_starts_and_plain_paths(tmp_path):
     policy mean give at most two distinct episodes."""
     train_tiny_rays_ssoc(tmp_path / "run")
     script = ROOT / "benchmarks" / "ssoc_option_prefixes.py"
-    for extra in ([], ["--start-jitter", "10", "--plain-paths"]):
+    for extra in (["--start-jitter", "0"], ["--start-jitter", "10", "--plain-paths"]):
         out = tmp_path / f"prefix{len(extra)}.json"
         res = subprocess.run(
             [sys.executable, str(script), str(tmp_path / "run"), "--episodes", "6", "--actions", "mean",
@@ -83,12 +83,13 @@ def test_option_prefixes_with_jittered_starts_and_plain_paths(tmp_path):
         )  # fmt: skip
         assert res.returncode == 0, res.stderr
         (entry,) = json.loads(out.read_text())
-        assert entry["start_heading_jitter_deg"] == (10.0 if extra else 0.0) and entry["plain_paths"] == bool(extra)
+        jittered = len(extra) > 2
+        assert entry["start_heading_jitter_deg"] == (10.0 if jittered else 0.0) and entry["plain_paths"] == jittered
         k = len(entry["prefixes"])
         assert k >= 1 and [r["options"] for r in entry["prefixes"]] == list(range(1, k + 1))
         for r in entry["prefixes"]:
             assert len(r["lengths"]) == 6 and abs(np.mean(r["lengths"]) - r["length_mean"]) < 1e-9
-            if not extra:
+            if not jittered:
                 assert len(set(r["lengths"])) <= 2
     empty = subprocess.run([sys.executable, str(script), str(tmp_path / "nothing"), "--episodes", "1"],
                            capture_output=True, text=True, timeout=300)  # fmt: skip

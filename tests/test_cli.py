@@ -81,13 +81,16 @@ def test_train_eval_roundtrip_and_bad_checkpoint(tmp_path, capsys):
 def test_eval_with_jittered_starts_writes_its_own_file(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["train", "--preset", "corridor-rays-sac", "--steps", "40", "--out", str(out), *TINY]) == 0
-    assert main(["eval", str(out), "--episodes", "6", "--actions", "mean"]) == 0
-    fixed = json.loads((out / "eval-mean.json").read_text())
+    assert main(["eval", str(out), "--episodes", "6", "--actions", "mean", "--start-jitter", "0"]) == 0
+    fixed = json.loads((out / "eval-mean-jitter0.json").read_text())
     assert len({r["length"] for r in fixed["per_episode"]}) <= 2  # two fixed starts, the policy mean
+    assert fixed["start_heading_jitter_deg"] == 0.0
     assert main(["eval", str(out), "--episodes", "6", "--actions", "mean", "--start-jitter", "5"]) == 0
     res = json.loads((out / "eval-mean-jitter5.json").read_text())
     assert res["start_heading_jitter_deg"] == 5.0 and len(res["per_episode"]) == 6
-    assert json.loads((out / "eval-mean.json").read_text()) == fixed
+    assert json.loads((out / "eval-mean-jitter0.json").read_text()) == fixed
+    assert main(["eval", str(out), "--episodes", "6", "--actions", "mean"]) == 0  # the run's own: 3 degrees
+    assert json.loads((out / "eval-mean.json").read_text())["start_heading_jitter_deg"] == 3.0
     assert json.loads((out / "config.json").read_text())["config"]["env_kwargs"] == {}  # the run is unchanged
     capsys.readouterr()
     assert main(["eval", str(out), "--start-jitter", "50"]) == 2

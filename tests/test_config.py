@@ -9,6 +9,7 @@ from ssoc.config import (
     apply_resume_overrides,
     check_start_jitter,
     field_names,
+    heldout_env_kwargs,
     parse_set_args,
     unread_fields,
     validate_config,
@@ -135,7 +136,12 @@ def test_with_start_jitter_copies_the_config_and_refuses_bad_input():
     jittered = with_start_jitter(cfg, 3)
     assert jittered.env_kwargs == {"start": 0, "start_heading_jitter_deg": 3.0}
     assert cfg.env_kwargs == {"start": 0} and jittered is not cfg
-    assert with_start_jitter(cfg, 0) is cfg
+    assert with_start_jitter(cfg, 0).env_kwargs == {"start": 0, "start_heading_jitter_deg": 0.0}  # fixed starts
+    assert cfg.eval_start_jitter_deg == 3.0 and heldout_env_kwargs(cfg) == {"start": 0, "start_heading_jitter_deg": 3.0}
+    own = RunConfig(env="ssoc/CorridorRays-v0", env_kwargs={"start_heading_jitter_deg": 7.0})
+    assert heldout_env_kwargs(own) == {"start_heading_jitter_deg": 7.0}  # the run's env_kwargs take precedence
+    assert heldout_env_kwargs(RunConfig(env="ssoc/CorridorRays-v0", eval_start_jitter_deg=0.0)) == {}
+    assert heldout_env_kwargs(RunConfig(env="Pendulum-v1", algo="sac")) == {}  # no corridor, no such start
     for bad in (-1, 45.5, True, "3"):
         with pytest.raises(UserError, match=r"--start-jitter must be in \[0, 45\] degrees"):
             with_start_jitter(cfg, bad)

@@ -22,6 +22,7 @@ from ssoc.agents.ssoc import (
 from ssoc.checkpoint import load_checkpoint
 from ssoc.config import ConfigError, RunConfig, validate_config
 from ssoc.envs.factory import make_env
+from ssoc.nets import obs_to_tensors
 from ssoc.replay import ReplayBuffer
 from ssoc.trainer import Trainer, evaluate
 
@@ -240,13 +241,39 @@ def test_next_decision_flag_is_recorded():
 
 
 def test_ablation_without_plus_one():
-    agent = scripted_agent(inter_option_reward=False)
-    play(agent, [0.0, 0.6, 0.7, 0.2])
-    b = agent.buffer.sample(len(agent.buffer))
-    while len(set(b.extras["done_option"])) < 2:
-        b = agent.buffer.sample(len(agent.buffer))
-    assert set(np.round(b.extras["r_option"], 3)) == {0.0}
-    assert set(b.extras["done_option"]) == {0.0, 1.0}  # the hand-over still ends the option's return
+    """inter_option_reward=False: the hand-over (0.7 -> 0.2) is stored as an ordinary step, the environment's reward
+    and no end of the option's return, like the step 0.6 -> 0.7 that stays with the new option."""
+    ablation = _option_columns(scripted_agent(inter_option_reward=False), [0.0, 0.6, 0.7, 0.2], -0.1, "truncate")
+    assert ablation == {0.6: (-0.1, 0.0), 0.7: (-0.1, 0.0)}
+    assert _option_columns(scripted_agent(), [0.0, 0.6, 0.7, 0.2], -0.1, "truncate") == {0.6: (-0.1, 0.0),
+                                                                                          0.7: (1.0, 1.0)}  # fmt: skip
+
+
+def test_the_ablations_handover_target_is_no_higher_than_continuing():
+    """The critic target of a hand-over under the ablation is the target of an ordinary step to the same s' with
+    the same reward: r + gamma V(s'), below the 0 that a terminal hand-over would give wherever V(s') < 0 (the
+    return of a 0/-1 task). With the +1 the hand-over target is 1, above both."""
+    xs = [0.0, 0.6, 0.7, 0.2]
+    agent = scripted_agent()
+    learner, agent_space = agent.current.learner, agent.observation_space
+    with torch.no_grad():  # target critics that expect failure everywhere, a near-zero alpha: V(s') ~ -0.5 < 0
+        for p in learner.target_critic.parameters():
+            p.zero_()
+        for q in (learner.target_critic.q1, learner.target_critic.q2):
+            q.net[-1].bias.fill_(-0.5)
+        learner.log_alpha.fill_(-30.0)
+    next_obs = obs_to_tensors(np.array([[0.2, 1.0]], np.float32), agent_space, torch.device("cpu"))
+
+    def target(r: float, d: float) -> float:
+        torch.manual_seed(0)  # the same a' ~ pi(s') for every call
+        return float(learner.critic_target(next_obs, torch.tensor([r]), torch.tensor([d]))[0])
+
+    cols = {}
+    for kw in ({"inter_option_reward": False}, {}):
+        cols[bool(kw)] = _option_columns(scripted_agent(**kw), xs, 0.0, "truncate")[0.7]
+    ablation, plus_one = target(*cols[True]), target(*cols[False])
+    continuing = target(0.0, 0.0)
+    assert ablation == continuing < target(0.0, 1.0) == 0.0 < plus_one == 1.0
 
 
 def _option_columns(agent: SSOCAgent, xs: list[float], reward: float, end: str) -> dict[float, tuple]:
@@ -283,7 +310,7 @@ def test_verified_handover_at_the_time_limit_is_paid():
     assert _option_columns(agent, [0.7, 0.2], -0.1, "truncate") == {0.7: (1.0, 1.0)}
     assert agent._pending is None  # nothing is left waiting across episodes (checkpoints are taken between them)
     no_plus_one = scripted_agent(handover_check=1, inter_option_reward=False)
-    assert _option_columns(no_plus_one, [0.7, 0.2, 0.1], -0.1, "truncate") == {0.7: (-0.1, 1.0)}
+    assert _option_columns(no_plus_one, [0.7, 0.2, 0.1], -0.1, "truncate") == {0.7: (-0.1, 0.0)}
 
 
 def test_t_min_keeps_the_acting_option():
@@ -326,6 +353,50 @@ def test_two_options_end_to_end(tmp_path):
         assert torch.equal(cur, v), k
     res = evaluate(agent, cfg, 2)
     assert res["episodes"] == 2 and all("option_fraction" in r for r in res["per_episode"])
+    # every env step counts: the loop's and the rollouts' (buffer D and held-out accuracy of both options)
+    assert agent.side_env_steps >= 2 * cfg.bce_rollout_transitions
+    assert summary["env_steps_total"] == summary["steps"] + agent.side_env_steps == summary["env_steps_total"]
+    assert summary["env_steps_side"] == agent.side_env_steps and "env_steps_uncounted" not in summary
+
+
+def test_rollouts_count_every_env_step():
+    agent = SSOCAgent(*_drift_spaces(), tiny_config(algo="ssoc", max_options=2))
+    before = agent.side_env_steps
+    episodes = agent.rollout(150) + agent.rollout(0, seeds=[3, 4], heldout=True)
+    assert agent.side_env_steps - before == sum(len(e["obs"]) for e in episodes) >= 150
+    agent.close()
+
+
+def _drift_spaces() -> tuple[gym.Space, gym.Space]:
+    env = make_env("ssoc/Drift-v0")
+    env.close()
+    return env.observation_space, env.action_space
+
+
+def test_refit_check_starts_are_disjoint_from_the_evaluations():
+    """The refit check's held-out starts (its seeds, in an env with the evaluation's start jitter) share no episode
+    with the evaluation's: no seed, no start pose; the evaluation's own 20 starts are distinct."""
+    from ssoc.config import EVAL_SEED_OFFSET, heldout_env_kwargs
+
+    cfg = tiny_config(algo="ssoc", env="ssoc/CorridorRays-v0", max_options=2, eval_episodes=20)
+    env = make_env(cfg.env, 0, heldout_env_kwargs(cfg))
+    agent = SSOCAgent(env.observation_space, env.action_space, cfg)
+    check = agent.check_seeds(500)
+    evals = [EVAL_SEED_OFFSET + ep for ep in range(cfg.eval_episodes)]
+    assert not set(check) & set(evals)
+
+    def start(seed: int) -> tuple:
+        env.reset(seed=seed)
+        x, y, heading = env.unwrapped._pose
+        return round(x, 9), round(y, 9), round(heading, 9)
+
+    eval_starts = {start(s) for s in evals}
+    assert len(eval_starts) == cfg.eval_episodes  # distinct by default (eval_start_jitter_deg)
+    assert not eval_starts & {start(s) for s in check}
+    assert agent._env(heldout=True).unwrapped.start_heading_jitter_deg == cfg.eval_start_jitter_deg
+    assert agent._env().unwrapped.start_heading_jitter_deg == 0.0  # buffer D: the training env's starts
+    env.close()
+    agent.close()
 
 
 def two_option_config(**overrides) -> RunConfig:

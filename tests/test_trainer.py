@@ -210,6 +210,24 @@ def test_a_config_json_from_before_save_best_loads_without_a_warning(tmp_path, c
     assert (cfg.save_best, cfg.best_metric) == (False, "return") and capsys.readouterr().err == ""
 
 
+def test_a_config_json_with_a_retired_field_loads_without_it(tmp_path, capsys):
+    """goal_terminations was set by presets and read by nothing (r_beta counts failures only): a config.json that
+    holds it, either value, loads and resumes; a --set of it is an unknown field."""
+    from ssoc.config import ConfigError, apply_overrides
+    from ssoc.trainer import load_run_config
+
+    run(tmp_path, "run", algo="ssoc", steps=60)
+    path = tmp_path / "run" / "config.json"
+    info = json.loads(path.read_text())
+    info["config"]["goal_terminations"] = True
+    path.write_text(json.dumps(info))
+    capsys.readouterr()
+    cfg = load_run_config(tmp_path / "run")
+    assert not hasattr(cfg, "goal_terminations") and capsys.readouterr().err == ""
+    with pytest.raises(ConfigError, match="unknown config field"):
+        apply_overrides(cfg, {"goal_terminations": True})
+
+
 def test_resume_counts_the_eval_schedule_from_the_final_eval(tmp_path):
     cfg = tiny_config(eval_every=120)
     t = Trainer(cfg, tmp_path / "run", progress=False)

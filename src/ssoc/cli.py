@@ -59,8 +59,8 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--episodes",
         type=int,
-        default=10,
-        help="evaluation episodes, each with its fixed seed (default 10); the results replace RUN_DIR/eval.json "
+        default=20,
+        help="evaluation episodes, each with its fixed seed (default 20); the results replace RUN_DIR/eval.json "
         "(or the --checkpoint / --actions / --start-jitter file named below)",
     )
     p.add_argument("--video", type=Path, help="write a video (.mp4 or .gif) of the first episode")
@@ -87,11 +87,12 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--start-jitter",
         type=float,
-        default=0.0,
+        default=None,
         metavar="DEG",
         help="corridor family: turn each start heading by a seeded uniform draw in +-DEG degrees (the env's "
-        "start_heading_jitter_deg; the paper's two fixed starts give a deterministic policy two distinct "
-        "episodes); the results go to eval[-ACTIONS]-jitterDEG.json",
+        "start_heading_jitter_deg; 0: the paper's two fixed starts, which give a deterministic policy two "
+        "distinct episodes); default: the run's eval_start_jitter_deg; the results go to "
+        "eval[-ACTIONS]-jitterDEG.json",
     )
 
 
@@ -409,14 +410,15 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_eval(args: argparse.Namespace) -> int:
     from ssoc.checkpoint import write_json_atomic
-    from ssoc.config import check_start_jitter, with_start_jitter
+    from ssoc.config import check_start_jitter, heldout_env_kwargs, with_start_jitter
     from ssoc.trainer import evaluate, load_agent
 
     if args.episodes < 1:
         raise UserError("--episodes must be >= 1")
     if args.video is not None and args.video.suffix.lower() not in (".mp4", ".gif"):
         raise UserError(f"--video {args.video}: the video must end in .mp4 or .gif")
-    check_start_jitter(args.start_jitter)  # before loading anything: the env would refuse it only in evaluate()
+    if args.start_jitter is not None:  # before loading anything: the env would refuse it only in evaluate()
+        check_start_jitter(args.start_jitter)
     if args.option_figures and args.checkpoint == "best":  # they would replace the run's options.json
         raise UserError("--option-figures draws the run's last checkpoint (its options.json): drop --checkpoint best")
     deterministic = {"config": None, "mean": True, "sample": False}[args.actions]
@@ -429,15 +431,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
     name = "eval-best" if args.checkpoint == "best" else "eval"
     if args.actions != "config":
         name += f"-{args.actions}"
-    if args.start_jitter:
+    if args.start_jitter is not None:
         jittered = with_start_jitter(cfg, args.start_jitter)
         if getattr(agent, "cfg", None) is cfg:  # agents that hold the run's config (SSOC, HER) see the same starts
             agent.cfg = jittered
         cfg = jittered
         name += f"-jitter{args.start_jitter:g}"
     res = {**evaluate(agent, cfg, args.episodes, video=args.video), "deterministic": cfg.eval_deterministic}
-    if args.start_jitter:
-        res["start_heading_jitter_deg"] = args.start_jitter
+    res["start_heading_jitter_deg"] = heldout_env_kwargs(cfg).get("start_heading_jitter_deg", 0.0)
     name += ".json"
     write_json_atomic(Path(args.run_dir) / name, res)
     msg = f"return {res['return_mean']:.3f} +- {res['return_std']:.3f}, length {res['length_mean']:.1f}"

@@ -123,7 +123,6 @@ class RunConfig:
     bce_batch_size: int = 64
     bce_success_label: Literal["zero", "drop"] = "zero"  # truncated rollouts: label 0, or left out ("drop")
     t_min: int = 0  # minimum steps an option runs before switching (goal tasks: 16)
-    goal_terminations: bool = False  # wrong-goal = termination, correct goal = non-termination for beta
     # Who acts among options 1..n (docs/design.md, "Selection rule"): "bottom_up" = the first option i (from 1) whose
     # nested beta~_{1..i}(s, a_i) says continue, else option n; the same rule picks, in training of option n+1,
     # between the frozen options and the new one (eq. (beta)). "top_down" = the rule used before 2026-12-16: option
@@ -159,7 +158,11 @@ class RunConfig:
     her_per_eps: float = 1e-6  # p_i = |td_i| + eps
     # evaluation, logging, checkpoints
     eval_every: int = 10_000
-    eval_episodes: int = 5
+    eval_episodes: int = 20
+    # Corridor family: evaluation (and SSOC's refit check) turns each start heading by a seeded uniform draw in
+    # +-this many degrees, so that the episodes are distinct: the paper's two fixed starts give a deterministic
+    # policy at most two. 0: the paper's fixed starts. An env_kwargs start_heading_jitter_deg takes precedence.
+    eval_start_jitter_deg: float = 3.0
     eval_deterministic: bool = True  # policy mean; Duckietown presets sample
     checkpoint_every: int = 10_000
     # best.pt: the agent's state (no replay) at its best trainer evaluation so far, by best_metric, higher is
@@ -346,7 +349,6 @@ FIELD_RULES: dict[str, Rule] = {
     "bce_batch_size": _only(_int(1), *_SSOC),
     "bce_success_label": _only(_literal("bce_success_label"), *_SSOC),
     "t_min": _only(_int(0), *_SSOC),
-    "goal_terminations": _only(_BOOL, *_SSOC),
     "ssoc_selection": _only(_literal("ssoc_selection"), *_SSOC),
     "ssoc_warmup": _only(_literal("ssoc_warmup"), *_SSOC),
     "ssoc_oracle": _only(_literal("ssoc_oracle"), *_SSOC),
@@ -367,6 +369,7 @@ FIELD_RULES: dict[str, Rule] = {
     "eval_every": _int(0),  # 0: no periodic evaluation
     "eval_episodes": _int(0),  # 0: no final evaluation either (needs eval_every 0)
     "eval_deterministic": _BOOL,
+    "eval_start_jitter_deg": _float(0, 45),  # the corridor's MAX_START_HEADING_JITTER_DEG
     "checkpoint_every": _int(1),  # a final checkpoint is always written
     "save_best": _BOOL,
     "best_metric": _choice("return", "length", "success_rate"),
@@ -392,6 +395,7 @@ RESUMABLE_FIELDS: dict[str, str] = {
     "bce_steps": "SSOC's refit of beta at an option's end: a fresh optimizer and fresh rollouts each time",
     "eval_every": "the trainer's evaluation schedule",
     "eval_episodes": "how many evaluation episodes, each with its fixed seed (save_best then ranks afresh)",
+    "eval_start_jitter_deg": "the corridor evaluation's start headings (save_best then ranks afresh)",
     "checkpoint_every": "when checkpoints are written (always at episode boundaries)",
     "save_best": "whether best.pt is kept beside the checkpoint; no effect on learning",
     "best_metric": "what best.pt ranks evaluations by (a change starts the ranking afresh at the next evaluation)",
@@ -489,14 +493,31 @@ def check_start_jitter(degrees: float) -> float:
 def with_start_jitter(cfg: RunConfig, degrees: float) -> RunConfig:
     """A copy of ``cfg`` whose corridor starts turn by a seeded draw in +-``degrees`` (``start_heading_jitter_deg``).
 
-    For evaluating a trained run on distinct episodes; ``degrees == 0`` returns ``cfg`` itself. Refuses envs outside
-    the corridor family, which have no such start."""
+    For evaluating a trained run on distinct episodes (``degrees == 0``: the paper's fixed starts). Refuses envs
+    outside the corridor family, which have no such start."""
     degrees = check_start_jitter(degrees)
-    if not degrees:
-        return cfg
-    if not cfg.env.startswith("ssoc/Corridor"):
+    if not is_corridor(cfg.env):
         raise UserError(f"--start-jitter needs a corridor-family env; the run uses {cfg.env}")
     return dataclasses.replace(cfg, env_kwargs={**(cfg.env_kwargs or {}), "start_heading_jitter_deg": degrees})
+
+
+# Evaluation episode ep is reset with seed EVAL_SEED_OFFSET + ep (ssoc.trainer.evaluate); SSOC's refit check draws
+# its held-out starts from seeds below it, so the two never share an episode.
+EVAL_SEED_OFFSET = 1_000_003
+
+
+def is_corridor(env_id: str) -> bool:
+    """The corridor family (``ssoc/Corridor*``): the envs with a ``start_heading_jitter_deg``."""
+    return env_id.startswith("ssoc/Corridor")
+
+
+def heldout_env_kwargs(cfg: RunConfig) -> dict[str, Any]:
+    """The env_kwargs of held-out episodes (evaluation, SSOC's refit check): the run's, with the corridor's start
+    headings jittered by ``eval_start_jitter_deg`` unless env_kwargs sets ``start_heading_jitter_deg`` itself."""
+    kwargs = dict(cfg.env_kwargs or {})
+    if is_corridor(cfg.env) and cfg.eval_start_jitter_deg > 0:
+        kwargs.setdefault("start_heading_jitter_deg", cfg.eval_start_jitter_deg)
+    return kwargs
 
 
 def reads(algo: str, name: str) -> bool:
@@ -513,7 +534,7 @@ def unread_fields(cfg: RunConfig, names: Iterable[str]) -> list[str]:
 
 # Fields added after runs existed, with the behaviour those older runs had: a config.json that lacks the field
 # resumes with this value rather than today's default (see ssoc.trainer.load_run_config). They concern SSOC's
-# termination learning and SOC's option values; the trainer warns only SSOC runs about them.
+# termination learning, SOC's option values and the evaluation's starts; the trainer warns only SSOC runs about them.
 LEGACY_VALUES: dict[str, Any] = {
     "beta_td_on_all_steps": False,
     "beta_td_next_action": "stored",
@@ -521,12 +542,23 @@ LEGACY_VALUES: dict[str, Any] = {
     "ssoc_warmup": "env",
     "soc_option_value": "sampled",
     "discard_untrained_options": False,
+    "eval_start_jitter_deg": 0.0,  # evaluations on the paper's fixed starts
 }
 
 
 # Fields added later whose defaults are exactly what a run that predates them did (save_best off: no best.pt), so
 # a config.json without them is not warned about (load_run_config).
 SILENT_NEW_FIELDS: frozenset[str] = frozenset({"save_best", "best_metric"})
+
+
+# Fields removed since runs were made, with why: a config.json that holds one loads without it (load_run_config
+# drops it), as the agent does today what the field's every recorded value meant.
+RETIRED_FIELDS: dict[str, str] = {
+    # Read by nothing: SSOC's r_beta has always been 1 only at a failure end (terminated without info["success"]),
+    # so a wrong goal counts as a termination and the correct goal as a non-termination on every task, the goal
+    # rule of the paper's goal-based tasks (docs/design.md, "Failure, success and r_beta").
+    "goal_terminations": "r_beta counts failures only, on every task",
+}
 
 
 def field_names() -> list[str]:

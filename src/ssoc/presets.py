@@ -155,11 +155,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         "gamma_beta": 0.95,
         "t_min": 16,
         "max_options": 2,
-        "goal_terminations": True,
         "steps": 300_000,
     },
-    # Table V - arrow-goal corridor; no +1 inter-option reward for this task (paper). t_min = 16 and the goal
-    # terminations as the instruction task, the only place the paper gives them.
+    # Table V - arrow-goal corridor; no +1 inter-option reward for this task (paper). t_min = 16 as the
+    # instruction task, the only place the paper gives it (goal terminations, wrong goal = failure, hold everywhere).
     "corridor-arrows": {
         **_CORRIDOR,
         "env": "ssoc/CorridorArrows-v0",
@@ -169,7 +168,6 @@ PRESETS: dict[str, dict[str, Any]] = {
         "gamma_beta": 0.95,
         "t_min": 16,
         "inter_option_reward": False,
-        "goal_terminations": True,
         "steps": 300_000,
     },
     # Baselines. Soft Option Critic on the corridor, Table I, as many options as the SSOC run it is compared with.
@@ -194,7 +192,6 @@ PRESETS: dict[str, dict[str, Any]] = {
         "env": "ssoc/CorridorInstructionRays-v0",
         "t_min": 16,
         "max_options": 2,
-        "goal_terminations": True,
         "steps": 300_000,
         "her_goal_key": "tail:3",  # read by sac-her only: `--algo sac-her` on this env's default preset works
     },
@@ -227,8 +224,8 @@ PRESETS: dict[str, dict[str, Any]] = {
     "duckietown-no-plus-one": {**_DUCKIETOWN, "inter_option_reward": False, "steps": 300_000},
     "duckietown-sac": {**_DUCKIETOWN, "algo": "sac", "steps": 300_000},
     # Table VI - Duckietown with arrow signs, 3 goals: K = 6, gamma_beta = 0.97. Table VI lists only the SAC
-    # settings. No +1 reward as the paper's corridor arrow task; t_min = 16 and the goal terminations as its
-    # instruction task (the only place the paper gives them); 2 options is our choice. The paper's crop (kept
+    # settings. No +1 reward as the paper's corridor arrow task; t_min = 16 as its
+    # instruction task (the only place the paper gives it); 2 options is our choice. The paper's crop (kept
     # here) cuts the arrow glyphs and leaves the signs' AprilTags (docs/envs.md); env_kwargs
     # {"crop_rows": [0, 90]} keeps the glyphs.
     "duckietown-arrows": {
@@ -238,7 +235,6 @@ PRESETS: dict[str, dict[str, Any]] = {
         "gamma_beta": 0.97,
         "t_min": 16,
         "inter_option_reward": False,
-        "goal_terminations": True,
         "steps": 300_000,
     },
     # `make demo`: SSOC trained to completion on the rays corridor (the composition-test preset, seed 0: three
@@ -312,6 +308,14 @@ for _task, _env, _goal in (
 ):
     PRESETS[f"{_task}-rays"] = {**PRESETS[_task], **CORRIDOR_RAYS_OVERRIDES, "env": _env, **_goal}
 
+# River Raid on the console's RAM (ssoc/RiverRaidRAM-v0): Table III with an MLP on the 128 bytes instead of the
+# Nature CNN on 4 stacked screens; the same actions, crash reward and tail storage. The campaign's cheap River Raid.
+for _name in ("riverraid", "riverraid-3", "riverraid-sac", "riverraid-soc", "riverraid-3-soc"):
+    PRESETS[_name.replace("riverraid", "riverraid-ram", 1)] = {
+        **PRESETS[_name], "env": "ssoc/RiverRaidRAM-v0", "encoder": "mlp", "frame_stack": 0,
+        "mlp_hidden": (256, 256), "eval_every": 10_000,
+    }  # fmt: skip
+
 DEFAULT_PRESET_FOR_ENV = {
     "ssoc/Corridor-v0": "corridor",
     "ssoc/CorridorColor-v0": "corridor-color",
@@ -322,6 +326,7 @@ DEFAULT_PRESET_FOR_ENV = {
     "ssoc/CorridorColorRays-v0": "corridor-color-rays",
     "ssoc/CorridorArrowsRays-v0": "corridor-arrows-rays",
     "ssoc/RiverRaid-v0": "riverraid",
+    "ssoc/RiverRaidRAM-v0": "riverraid-ram",
     "ssoc/Duckietown-v0": "duckietown",
     "ssoc/DuckietownArrows-v0": "duckietown-arrows",
     "Pendulum-v1": "pendulum",

@@ -66,11 +66,14 @@ from ssoc.checkpoint import (
     write_json_atomic,
 )
 from ssoc.config import (
+    EVAL_SEED_OFFSET,
     LEGACY_VALUES,
+    RETIRED_FIELDS,
     SILENT_NEW_FIELDS,
     ConfigError,
     RunConfig,
     field_names,
+    heldout_env_kwargs,
     resume_changes,
     validate_config,
 )
@@ -174,7 +177,7 @@ def load_run_config(run_dir: str | Path, *, warn: bool = True) -> RunConfig:
         raise UserError(f"{run_dir} is not a run directory (no config.json)")
     try:
         data = json.loads(path.read_text())
-        stored = dict(data["config"])
+        stored = {k: v for k, v in dict(data["config"]).items() if k not in RETIRED_FIELDS}
         missing = sorted(set(field_names()) - set(stored))
         legacy = {k: LEGACY_VALUES[k] for k in missing if k in LEGACY_VALUES}
         cfg = RunConfig.from_dict({**stored, **legacy})
@@ -230,9 +233,6 @@ def first_nonfinite_tensor(tree: Any, prefix: str = "") -> str | None:
     return next(name for name, t in named if not bool(torch.isfinite(t).all()))
 
 
-EVAL_SEED_OFFSET = 1_000_003  # evaluation episode ep is reset with seed EVAL_SEED_OFFSET + ep
-
-
 def evaluate(
     agent: Agent,
     cfg: RunConfig,
@@ -249,11 +249,12 @@ def evaluate(
     evaluation sees the same test episodes. Goal tasks (an env whose ``unwrapped.n_goals`` is 2 or more: the
     corridor's instruction and arrow tasks, Duckietown's arrows) give episode ``ep`` goal ``ep % n_goals``, so
     every goal is tested equally often. Torch's global RNG is forked, so evaluating in the middle of training
-    does not change the training run.
+    does not change the training run. Corridor starts are jittered by the config's ``eval_start_jitter_deg``
+    (:func:`ssoc.config.heldout_env_kwargs`) when evaluate makes its own env; a caller's ``env`` is used as it is.
     """
     own_env = env is None
     if own_env:
-        env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs, render_mode="rgb_array" if video else None)
+        env = make_env(cfg.env, cfg.frame_stack, heldout_env_kwargs(cfg), render_mode="rgb_array" if video else None)
     n_goals = int(getattr(env.unwrapped, "n_goals", 0) or 0)
     frames: list[np.ndarray] = []
     results = []
@@ -672,6 +673,7 @@ class Trainer:
         self.save()  # before the evaluation, so that a failing evaluation cannot cost the trained steps
         summary: dict[str, Any] = {
             "steps": self.step,
+            **self.env_steps_total(),
             "episodes": self.episode,
             "wall_time": self.wall_time,
             "agent_finished": bool(self.agent.finished),  # SSOC: every option done before the step budget
@@ -684,6 +686,17 @@ class Trainer:
         self.logger.close()
         write_json_atomic(self.run_dir / "summary.json", summary)
         return summary
+
+    def env_steps_total(self) -> dict[str, Any]:
+        """``env_steps_total``: every env step of the run but evaluation's, i.e. the loop's ``steps`` plus the steps
+        an agent takes on envs of its own (SSOC's rollouts: buffer D, held-out accuracy, anchors, refit checks).
+        Equal-budget comparisons use it. A run resumed from a checkpoint older than that count also gets
+        ``env_steps_uncounted``, naming what the total misses."""
+        side = int(getattr(self.agent, "side_env_steps", 0))
+        out: dict[str, Any] = {"env_steps_total": self.step + side, "env_steps_side": side}
+        if not getattr(self.agent, "side_env_steps_complete", True):
+            out["env_steps_uncounted"] = "rollouts before the checkpoint this run resumed from (made before the count)"
+        return out
 
     def _end_option(self) -> None:
         """SSOC: the option's stop rule fired at the last episode's end. Checkpoint that state (kept as
@@ -704,7 +717,7 @@ class Trainer:
 
     def run_eval(self) -> dict[str, Any]:
         if self._eval_env is None:
-            self._eval_env = make_env(self.cfg.env, self.cfg.frame_stack, self.cfg.env_kwargs)
+            self._eval_env = make_env(self.cfg.env, self.cfg.frame_stack, heldout_env_kwargs(self.cfg))
         try:
             res = evaluate(self.agent, self.cfg, self.cfg.eval_episodes, env=self._eval_env)
         except NonFiniteError as e:

@@ -20,7 +20,8 @@ Training option k (Algorithm 1):
 * reward of the new option, eq. (plus_one_reward): +1 when it acted at t and the frozen options take over at
   t+1 (beta~_{1..k-1}(s_{t+1}, a_{t+1}) = 0), else the environment reward. We end the new option's return at
   such a hand-over (``handover_terminal``: its critic does not bootstrap past it), the natural reading of
-  "steer back into states that earlier options handle". ``inter_option_reward=False`` is the ablation;
+  "steer back into states that earlier options handle". ``inter_option_reward=False`` is the ablation: the
+  environment's reward only, and the hand-over is an ordinary, bootstrapped step (:meth:`SSOCAgent._option_reward`);
 * beta_{1..k} is learned like a Q-function, eq. (td_update): beta(s_t, a_t) <- r_beta + gamma_beta beta(s_{t+1},
   a_{t+1}), r_beta = 1 when the episode ends in failure at s_{t+1} (terminated without ``info["success"]``:
   collision, wrong goal, crash), 0 otherwise. "Trained like a standard Q-value function": where the new option
@@ -70,7 +71,7 @@ from torch import nn
 
 from ssoc.agents.sac import SACLearner, batch_to_tensors, make_adam, polyak_update
 from ssoc.checkpoint import write_json_atomic
-from ssoc.config import RunConfig
+from ssoc.config import EVAL_SEED_OFFSET, RunConfig, heldout_env_kwargs
 from ssoc.nets import DiscreteTerminationHead, ObservationEncoder, TerminationHead, obs_to_tensors
 from ssoc.replay import ReplayBuffer, _is_frame_space
 
@@ -313,6 +314,11 @@ class SSOCAgent:
         self._option_elapsed = 0.0
         self.stop_reason: str | None = None
         self._rollout_env: gym.Env | None = None
+        self._check_env: gym.Env | None = None  # the refit check's held-out starts (heldout_env_kwargs)
+        # env steps of the rollouts (buffer D, held-out accuracy, anchors, refit checks): training steps the
+        # trainer's loop does not see; its summary adds them to env_steps_total
+        self.side_env_steps = 0
+        self.side_env_steps_complete = True  # False for a run resumed from a checkpoint made before the count
         self._bound_env: gym.Env | None = None
         self._oracle = None
         self.own_steps = 0  # transitions of the option in training (its replay), for the warm-up
@@ -567,8 +573,7 @@ class SSOCAgent:
             paid = self._resolve_pending(returned=d.new_acts, failed=failed, ended=terminated or truncated)
             if paid is not None:
                 metrics["handover_paid"] = float(paid)
-        r_opt = 1.0 if (handover and cfg.inter_option_reward) else float(reward)
-        done_opt = float(terminated or (handover and cfg.handover_terminal))
+        r_opt, done_opt = self._option_reward(handover, reward, terminated)
         next_a = np.zeros(self._act_dim, np.float32) if nxt is None else self._action_vec(nxt.action)
         extras = {"r_option": r_opt, "done_option": done_opt, "r_beta": r_beta}
         if cfg.beta_td_next_action == "policy":
@@ -620,6 +625,17 @@ class SSOCAgent:
                 out[key] = float(last[key])
         return out
 
+    def _option_reward(self, handover: bool, reward: float, terminated: bool) -> tuple[float, float]:
+        """(r_option, done_option) of the new option's transition, eq. (plus_one_reward). A hand-over pays +1 and,
+        with ``handover_terminal``, ends the option's return there. The ablation (``inter_option_reward=False``)
+        gives the environment's reward only and keeps the hand-over non-terminal: the critic bootstraps its own
+        value at s_{t+1}, exactly as on a step that stays with the new option (Algorithm 1's update). A terminal
+        0 at the hand-over would still pay for handing over: 0 is the best return a 0/-1 task has
+        (docs/design.md, "The +1 ablation")."""
+        if handover and self.cfg.inter_option_reward:
+            return 1.0, float(terminated or self.cfg.handover_terminal)
+        return float(reward), float(terminated)
+
     def _resolve_pending(self, *, returned: bool, failed: bool, ended: bool) -> bool | None:
         """The new option's last hand-over (``handover_check`` > 0), one frozen step later: paid as the paper's
         +1 hand-over once the frozen options have kept control for ``handover_check`` steps without failing (or
@@ -635,8 +651,7 @@ class SSOCAgent:
         paid = not returned and not failed
         ex = dict(extras)
         if paid:
-            ex["r_option"] = 1.0 if self.cfg.inter_option_reward else float(reward)
-            ex["done_option"] = float(self.cfg.handover_terminal)
+            ex["r_option"], ex["done_option"] = self._option_reward(True, reward, False)
         else:
             ex["r_option"], ex["done_option"] = float(reward), float(failed)
         self.buffer.add(obs, action, reward, next_obs, terminated, truncated, ex)
@@ -833,18 +848,32 @@ class SSOCAgent:
         else:
             self._begin_option()
 
-    def _env(self) -> gym.Env:
+    def _env(self, heldout: bool = False) -> gym.Env:
+        """The rollout env (the training env's settings), or with ``heldout`` the refit check's (the evaluation's
+        start jitter, :func:`ssoc.config.heldout_env_kwargs`)."""
         from ssoc.envs.factory import make_env
 
+        if heldout:
+            if self._check_env is None:
+                self._check_env = make_env(self.cfg.env, self.cfg.frame_stack, heldout_env_kwargs(self.cfg))
+            return self._check_env
         if self._rollout_env is None:
             self._rollout_env = make_env(self.cfg.env, self.cfg.frame_stack, self.cfg.env_kwargs)
         return self._rollout_env
 
-    def rollout(self, max_transitions: int, n: int | None = None, seeds: list[int] | None = None) -> list[dict]:
+    def check_seeds(self, n: int) -> list[int]:
+        """``n`` reset seeds for the refit check's held-out starts: below EVAL_SEED_OFFSET, so never an evaluation
+        episode's seed (those are EVAL_SEED_OFFSET + ep)."""
+        return [int(s) for s in self.rng.integers(EVAL_SEED_OFFSET, size=n)] if n else []
+
+    def rollout(
+        self, max_transitions: int, n: int | None = None, seeds: list[int] | None = None, *, heldout: bool = False
+    ) -> list[dict]:
         """Episodes with options 1..n (default: all k; Algorithm 2, by the run's action rule
         ``eval_deterministic``, the one that evaluation uses) until ``max_transitions`` are in; with ``seeds``,
-        exactly one episode from each of these reset seeds instead."""
-        env = self._env()
+        exactly one episode from each of these reset seeds instead; ``heldout``: in the refit check's env. Every
+        env step is counted in ``side_env_steps``."""
+        env = self._env(heldout)
         det = self.cfg.eval_deterministic
         episodes, total = [], 0
         while (total < max_transitions) if seeds is None else (len(episodes) < len(seeds)):
@@ -864,6 +893,7 @@ class SSOCAgent:
                 act_l.append(a)
                 opt_l.append(i)
                 obs, _, terminated, truncated, info = env.step(a)
+                self.side_env_steps += 1
                 done = terminated or truncated
             failed = bool(terminated and not info.get("success", False))
             episodes.append({"obs": obs_l, "actions": act_l, "options": opt_l, "failed": failed,
@@ -992,7 +1022,7 @@ class SSOCAgent:
         ``refit_check_episodes``, one paired check that keeps or undoes all of them."""
         cfg = self.cfg
         n = cfg.bce_rollout_transitions
-        check_seeds = [int(self.rng.integers(2**31 - 1)) for _ in range(cfg.refit_check_episodes)]
+        check_seeds = self.check_seeds(cfg.refit_check_episodes)
         if check_seeds:  # what the check compares with, and what it puts back
             before_len = self._mean_length(check_seeds)
             betas = [self.options[level - 1] for level in todo]
@@ -1033,8 +1063,8 @@ class SSOCAgent:
         return out
 
     def _mean_length(self, seeds: list[int]) -> float:
-        """Mean episode length of options 1..k from these reset seeds (nan for none)."""
-        eps = self.rollout(0, seeds=seeds)
+        """Mean episode length of options 1..k from these reset seeds in the refit check's env (nan for none)."""
+        eps = self.rollout(0, seeds=seeds, heldout=True)
         return float(np.mean([len(e["obs"]) for e in eps])) if eps else float("nan")
 
     # ------------------------------------------------------------------ logging
@@ -1083,6 +1113,8 @@ class SSOCAgent:
             "option_updates": self.option_updates,
             "last_update_step": self.last_update_step,
             "own_steps": self.own_steps,
+            "side_env_steps": self.side_env_steps,
+            "side_env_steps_complete": self.side_env_steps_complete,
             "option_elapsed": time.perf_counter() - self.option_start_time + self._option_elapsed,
             "stop_reason": self.stop_reason or "",
             "history": json.dumps(self.history),
@@ -1115,6 +1147,9 @@ class SSOCAgent:
         # absent before the thirteenth session: count an option with updates as idle from the resume on
         self.last_update_step = int(sd.get("last_update_step", self.option_steps if self.option_updates else 0))
         self.own_steps = int(sd.get("own_steps", 0))  # absent before 2026-12-16 (those runs warm up by "env")
+        # absent before 2026-12-22: the rollouts until then were not counted (env_steps_total then says so)
+        self.side_env_steps = int(sd.get("side_env_steps", 0))
+        self.side_env_steps_complete = bool(sd.get("side_env_steps_complete", "side_env_steps" in sd))
         self._option_elapsed = float(sd["option_elapsed"])
         self.option_start_time = time.perf_counter()
         self.stop_reason = sd["stop_reason"] or None
@@ -1140,9 +1175,10 @@ class SSOCAgent:
         return out
 
     def close(self) -> None:
-        if self._rollout_env is not None:
-            self._rollout_env.close()
-            self._rollout_env = None
+        for name in ("_rollout_env", "_check_env"):
+            if getattr(self, name) is not None:
+                getattr(self, name).close()
+                setattr(self, name, None)
 
 
 FIGURE_LAYOUT_SEED = 1_000_003  # the maze of the option figures of runs on random mazes
