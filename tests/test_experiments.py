@@ -107,8 +107,13 @@ def test_plan_rejects_bad_input_before_writing(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+PAPER_LABELS = {"navigation_3", "navigation_4", "duckie_results", "policy_4", "atari_soc", "river_raid_3", "arrow_env",
+                "Duckie_ablation", "goal_navigation_plot", "ablations", "Duckie_Instr_Result"}  # fmt: skip
+
+
 def test_every_paper_experiment_is_defined():
-    assert set(EXPERIMENTS) == {
+    paper = {name for name, e in EXPERIMENTS.items() if e.label is None}
+    assert paper == {
         "corridor-3", "corridor-4", "corridor-color-3", "duckietown-2", "riverraid-2", "riverraid-3",
         "corridor-arrows", "corridor-instruction", "duckietown-arrows", "ablation-corridor-4", "ablation-duckietown",
         "corridor-rays-3", "corridor-rays-4", "corridor-color-rays-3", "corridor-arrows-rays",
@@ -116,6 +121,18 @@ def test_every_paper_experiment_is_defined():
     }  # fmt: skip
     for e in EXPERIMENTS.values():
         assert len(e.arms) >= 2 and e.seeds == 5 and e.steps > 0
+
+
+def test_campaign_figures_are_named_by_the_papers_labels():
+    """The campaign (docs/campaign.md): each experiment with a label is named by one of the paper's 11 figure
+    labels, once, on a cheap observation, with a stated budget reason and a verdict measure the runs log."""
+    from ssoc.experiments.plot import EVAL_METRICS
+
+    campaign = {name: e for name, e in EXPERIMENTS.items() if e.label is not None}
+    assert all(name == e.label for name, e in campaign.items()) and set(campaign) <= PAPER_LABELS
+    for e in campaign.values():
+        assert e.observation != "pixels" and e.budget_reason and e.verdict_metric in EVAL_METRICS
+        assert e.subject.startswith("ssoc") and e.comparators
 
 
 def test_ray_backend_round_trip(tmp_path):

@@ -1064,3 +1064,20 @@ def test_rollout_from_given_seeds_is_one_episode_each_and_repeatable():
     assert all(np.array_equal(x, y) for e, f in zip(a, b, strict=True) for x, y in zip(e["obs"], f["obs"], strict=True))
     assert agent._mean_length([3, 4, 5]) == pytest.approx(np.mean([len(e["obs"]) for e in a]))
     assert agent._mean_length([]) != agent._mean_length([])  # nan: no episodes, no length
+
+
+@pytest.mark.parametrize("budget, steps", [("all", 400), ("loop", 250)])
+def test_the_budget_counts_the_rollouts_unless_told_otherwise(tmp_path, budget, steps):
+    """budget_steps="all" (the default): the step budget is env_steps_total, the loop's steps plus the rollouts';
+    "loop": the loop's steps alone (runs before 2026-12-22). Either way the summary says what was taken."""
+    cfg = two_option_config(steps=steps, budget_steps=budget, option_max_steps=150)
+    trainer = Trainer(cfg, tmp_path / "run", progress=False)
+    summary = trainer.train()
+    trainer.close()
+    side = summary["env_steps_side"]
+    assert not summary["agent_finished"] and side > 0 and summary["budget_steps"] == budget
+    assert summary["env_steps_total"] == summary["steps"] + side
+    if budget == "all":
+        assert summary["env_steps_total"] == steps > summary["steps"]
+    else:
+        assert summary["steps"] == steps < summary["env_steps_total"]

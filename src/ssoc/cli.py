@@ -329,7 +329,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from ssoc.experiments.plot import plot_runs
-    from ssoc.experiments.reproduce import EXPERIMENTS, get_experiment
+    from ssoc.experiments.reproduce import EXPERIMENTS, campaign_arm_dir, get_experiment, write_verdict
     from ssoc.experiments.sweep import plan_sweep
 
     if args.list or not args.name:
@@ -343,14 +343,26 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     exp = get_experiment(args.name)
     _check_backend_args(args)
     _refuse_sweep_sets(args)
-    out = args.out / exp.name
+    seeds = list(range(args.seeds or exp.seeds))
     ov = {"steps": exp.steps, **_backend_overrides(args)}
-    specs = plan_sweep(list(exp.arms), list(range(args.seeds or exp.seeds)), out, ov)
+    if exp.label is None:
+        out = args.out / exp.name
+        specs = plan_sweep(list(exp.arms), seeds, out, ov)
+    else:  # the campaign: runs shared between figures, seed 0 of every arm first (docs/campaign.md)
+        out = args.out / "figures" / exp.label
+        specs = plan_sweep(list(exp.arms), seeds, args.out, ov, arm_dir=lambda a: campaign_arm_dir(args.out, a))
+        specs.sort(key=lambda s: s.seed)
     _run_sweep(specs, args, out)
-    if not args.dry_run:
-        for metric in (exp.metric, *exp.extra_metrics):
-            plot_runs([out], metric, out / f"{metric}.png", label_by="dir", title=f"{exp.name}: {exp.claim}")
-        print(f"figures and summary in {out}")
+    if args.dry_run:
+        return 0
+    dirs = [campaign_arm_dir(args.out, a) for a in exp.arms] if exp.label else [out]
+    rename = {d.name: a.label for d, a in zip(dirs, exp.arms, strict=False)} if exp.label else None
+    for metric in (exp.metric, *exp.extra_metrics):
+        name = f"{exp.label}.png" if exp.label and metric == exp.metric else f"{metric}.png"
+        plot_runs(dirs, metric, out / name, label_by="dir", title=f"{exp.name}: {exp.claim}", rename=rename)
+    if exp.label is not None:
+        write_verdict(exp, args.out, out)
+    print(f"figures and summary in {out}")
     return 0
 
 

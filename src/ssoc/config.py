@@ -32,6 +32,10 @@ class RunConfig:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
     steps: int = 100_000
+    # What the budget `steps` counts: "all" = env_steps_total (the training loop's steps and the steps of an agent's
+    # own rollouts: SSOC's buffer D, held-out data, anchors, refit checks), so that arms of an equal budget took
+    # equally many env steps; "loop" = the training loop's steps only (runs made before 2026-12-22)
+    budget_steps: Literal["all", "loop"] = "all"
     device: str = "cpu"
     threads: int = 2  # torch intra-op threads
     # observation pipeline
@@ -295,6 +299,7 @@ FIELD_RULES: dict[str, Rule] = {
     "env_kwargs": _OBJECT,
     "seed": _int(0, 2**32 - 1),  # numpy's and the envs' seeding take at most 32 bits
     "steps": _int(1),
+    "budget_steps": _literal("budget_steps"),
     "device": _DEVICE,
     "threads": _int(0),  # 0: torch's default
     "frame_stack": _int(0),
@@ -543,6 +548,7 @@ LEGACY_VALUES: dict[str, Any] = {
     "soc_option_value": "sampled",
     "discard_untrained_options": False,
     "eval_start_jitter_deg": 0.0,  # evaluations on the paper's fixed starts
+    "budget_steps": "loop",  # the budget counted the loop's steps only
 }
 
 

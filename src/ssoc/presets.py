@@ -41,6 +41,10 @@ _CORRIDOR_RAYS: dict[str, Any] = {
     "steps": 100_000,
     "eval_every": 5000,
 }
+# The campaign's hard rays corridor (docs/campaign.md, "Calibration"): the pixel task's turns and rewards, seen
+# through 3 rays of 2.5 m, driven at 4 m/s, a new random maze every episode; evaluated every 2000 steps.
+_HARD_RAYS: dict[str, Any] = {"layout": "random", "n_rays": 3, "ray_range": 2.5, "vehicle": {"speed": 4.0}}
+_CORRIDOR_RAYS_HARD: dict[str, Any] = {**_CORRIDOR_RAYS, "env_kwargs": _HARD_RAYS, "eval_every": 2000, "steps": 40_000}
 # The composition test on rays (results.md): a new random maze every episode, and alpha_min 0.5 (not the paper's
 # 0.1) so that option 1 stops while it still fails at some turns, leaving work for options 2 and 3; option 1's
 # beta refit by BCE too (the paper skips that on the corridor; here it decided whether the options add up).
@@ -212,6 +216,24 @@ PRESETS: dict[str, dict[str, Any]] = {
         "steps": 1_000_000,
         "option_max_steps": 1_000_000,
     },
+    # --- The campaign's cheap proxies (docs/campaign.md) ---
+    # The hard range-finder corridor: a new random maze every episode, 3 rays of 2.5 m, the car at 4 m/s (the
+    # paper's 2). Calibrated so that SAC is below the maze's end at 20k steps (seed 0: 0.75 success); the shipped
+    # 16 rays of 8 m are driven to the end by SAC at 5k steps, so no learning speed could show there.
+    "corridor-rays-hard": {**_CORRIDOR_RAYS_HARD},
+    "corridor-rays-hard-sac": {**_CORRIDOR_RAYS_HARD, "algo": "sac"},
+    "corridor-rays-hard-soc": {**_CORRIDOR_RAYS_HARD, "algo": "soc", "max_options": 3},
+    # our best recipe on it (as corridor-rays-random-anchored: alpha_min 0.5, every beta refit, anchored TD)
+    "corridor-rays-hard-anchored": {
+        **_CORRIDOR_RAYS_RANDOM,
+        **_ANCHORED,
+        "env_kwargs": _HARD_RAYS,
+        "eval_every": 2000,
+        "steps": 40_000,
+    },  # fmt: skip
+    "corridor-rays-hard-4": {**_CORRIDOR_RAYS_HARD, "max_options": 4},
+    "corridor-rays-hard-4-no-plus-one": {**_CORRIDOR_RAYS_HARD, "max_options": 4, "inter_option_reward": False},
+    "corridor-rays-hard-4-soc": {**_CORRIDOR_RAYS_HARD, "algo": "soc", "max_options": 4},
     # --- External testbeds (optional extras; see docs/envs.md) ---
     # Table III - Atari River Raid: Nature-DQN CNN, discrete SAC, only the last 25 steps of each episode kept.
     "riverraid": {**_RIVERRAID, "max_options": 2, "steps": 400_000},

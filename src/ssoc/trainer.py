@@ -351,11 +351,15 @@ class Trainer:
             if resume:
                 self._lock.acquire()  # before the checkpoint is read: another live process may be replacing it
                 self._load(load_checkpoint(self.ckpt_path, cfg.device))
-                if cfg.steps < self.step:
+                # A finished run may stand beyond its budget by its last rollouts (budget_steps "all"): only a budget
+                # below its loop's steps is refused there
+                finished = self._finished_at_checkpoint()
+                reached = self.step if finished else self.used_steps
+                if cfg.steps < reached:
                     raise BudgetBelowStep(
-                        f"{self.run_dir} is at step {self.step}: a budget of {cfg.steps} steps is below it", self.step
+                        f"{self.run_dir} is at step {reached}: a budget of {cfg.steps} steps is below it", reached
                     )
-                if self._finished_at_checkpoint():
+                if finished:
                     raise NothingToTrain(
                         f"{self.run_dir} finished at step {self.step}: nothing to train (`ssoc eval {self.run_dir}` "
                         "evaluates it; a larger --steps trains on, unless every option is done)"
@@ -381,7 +385,7 @@ class Trainer:
         """The loaded checkpoint is the run's end (the budget reached or the agent finished) and summary.json was
         written there: its final evaluation is done. A checkpoint at the budget without that summary (the process
         ended before its final evaluation) or a branch from an earlier checkpoint still has work to do."""
-        if self.step < self.cfg.steps and not self.agent.finished:
+        if self.used_steps < self.cfg.steps and not self.agent.finished:
             return False
         if getattr(self.agent, "option_end_pending", False):  # an option{k}-end.pt branch: the end is still to run
             return False
@@ -561,7 +565,8 @@ class Trainer:
 
     # ------------------------------------------------------------------ loop
     def train(self, stop_after: int | None = None) -> dict[str, Any]:
-        """Train until ``cfg.steps`` environment steps (or the agent reports ``finished``).
+        """Train until ``cfg.steps`` environment steps, as ``cfg.budget_steps`` counts them (or the agent reports
+        ``finished``).
 
         ``stop_after`` ends the loop after that many steps of this call without a final checkpoint, as an
         interruption would (used by the resume tests). A non-finite action, reward or loss raises
@@ -579,7 +584,7 @@ class Trainer:
         if self.progress:
             from tqdm.auto import tqdm
 
-            bar = tqdm(total=cfg.steps, initial=self.step, unit="step", dynamic_ncols=True, smoothing=0.05)
+            bar = tqdm(total=cfg.steps, initial=self.used_steps, unit="step", dynamic_ncols=True, smoothing=0.05)
         window = self.log_window
         start, steps_this_call = time.perf_counter(), 0
         wall0 = self.wall_time
@@ -594,9 +599,11 @@ class Trainer:
 
             prev_handler = signal.signal(signal.SIGTERM, on_sigterm)
         try:
-            while self.step < cfg.steps and not self.agent.finished:
+            while self.used_steps < cfg.steps and not self.agent.finished:
                 if getattr(self.agent, "option_end_pending", False):  # the last episode ended the option
                     self._end_option()
+                    if bar is not None:  # its rollouts count when the budget counts them
+                        bar.update(self.used_steps - bar.n)
                     continue
                 obs, _ = self.env.reset(seed=int(self.rng.integers(2**31 - 1)))
                 self.agent.begin_episode(training=True)
@@ -629,7 +636,7 @@ class Trainer:
                         window.clear()
                     if stop_after is not None and steps_this_call >= stop_after:
                         return {"interrupted_at": self.step}
-                    if self.step >= cfg.steps:
+                    if self.used_steps >= cfg.steps:
                         break
                 self.episode += 1
                 self.wall_time = wall0 + time.perf_counter() - start
@@ -655,7 +662,7 @@ class Trainer:
                 if done and self.step - self.last_checkpoint >= cfg.checkpoint_every:
                     self.save()
                     self.logger.flush()
-                if done and stop.is_set() and self.step < cfg.steps and not self.agent.finished:
+                if done and stop.is_set() and self.used_steps < cfg.steps and not self.agent.finished:
                     if self.last_checkpoint != self.step:  # not when the schedule just wrote this one
                         self.save()
                         self.logger.flush()
@@ -687,13 +694,24 @@ class Trainer:
         write_json_atomic(self.run_dir / "summary.json", summary)
         return summary
 
+    @property
+    def used_steps(self) -> int:
+        """The steps the budget ``cfg.steps`` has used: env_steps_total (``budget_steps="all"``) or the loop's."""
+        if self.cfg.budget_steps == "all":
+            return self.step + int(getattr(self.agent, "side_env_steps", 0))
+        return self.step
+
     def env_steps_total(self) -> dict[str, Any]:
         """``env_steps_total``: every env step of the run but evaluation's, i.e. the loop's ``steps`` plus the steps
         an agent takes on envs of its own (SSOC's rollouts: buffer D, held-out accuracy, anchors, refit checks).
         Equal-budget comparisons use it. A run resumed from a checkpoint older than that count also gets
         ``env_steps_uncounted``, naming what the total misses."""
         side = int(getattr(self.agent, "side_env_steps", 0))
-        out: dict[str, Any] = {"env_steps_total": self.step + side, "env_steps_side": side}
+        out: dict[str, Any] = {
+            "env_steps_total": self.step + side,
+            "env_steps_side": side,
+            "budget_steps": self.cfg.budget_steps,
+        }
         if not getattr(self.agent, "side_env_steps_complete", True):
             out["env_steps_uncounted"] = "rollouts before the checkpoint this run resumed from (made before the count)"
         return out

@@ -112,8 +112,10 @@ def plot_runs(
     label_by: str = "algo",
     points: int = 200,
     title: str | None = None,
+    rename: dict[str, str] | None = None,
 ) -> dict[str, dict[str, np.ndarray]]:
-    """Plot ``metric`` of the runs under ``paths`` into ``out`` (PNG) and ``out`` with suffix .csv."""
+    """Plot ``metric`` of the runs under ``paths`` into ``out`` (PNG) and ``out`` with suffix .csv; ``rename`` maps
+    a curve's label (algorithm or folder name) to the one shown."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -124,7 +126,8 @@ def plot_runs(
     for run in runs:
         s, v = read_curve(run, metric, window)
         if len(s):
-            groups.setdefault(run_label(run, label_by), []).append((s, v))
+            label = run_label(run, label_by)
+            groups.setdefault((rename or {}).get(label, label), []).append((s, v))
     if not groups:
         raise UserError(f"no data for metric {metric!r} in {len(runs)} run(s)")
     ends = {label: max(s[-1] for s, _ in g) for label, g in groups.items()}  # where each curve ends

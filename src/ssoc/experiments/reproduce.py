@@ -8,6 +8,7 @@ the ``steps`` below are ours (see docs/results.md for what was run and on which 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from ssoc.errors import UserError
 from ssoc.experiments.sweep import Arm
@@ -23,11 +24,107 @@ class Experiment:
     seeds: int = 5
     metric: str = "episode_length"
     extra_metrics: tuple[str, ...] = field(default_factory=tuple)
+    # The campaign (docs/campaign.md): the paper's figure label, the observation, the measure the verdict reads
+    # (ssoc.experiments.verdict; the first arm is the subject, the others its comparators) and why this budget
+    label: str | None = None
+    observation: str = "pixels"
+    verdict_metric: str = "eval_length"
+    budget_reason: str = ""
+
+    @property
+    def subject(self) -> str:
+        return self.arms[0].label
+
+    @property
+    def comparators(self) -> list[str]:
+        return [a.label for a in self.arms[1:]]
 
 
 def _sac(preset: str, algo: str = "sac") -> Arm:
     return Arm(algo, algo, preset)
 
+
+# The campaign: every figure of the paper on observations this machine can afford (docs/campaign.md). Each is named
+# by its figure label; the verdict rule is ssoc.experiments.verdict's, written down before the runs.
+_HARD = "hard rays: random mazes, 3 rays of 2.5 m, 4 m/s"
+_HARD_BUDGET = (
+    "SAC is below the maze's end at 20k steps (seed 0: 0.75 success), near it by 40k: the curves' areas can show "
+    "learning speed"
+)
+_RAM_BUDGET = "discrete SAC on RAM still lengthens its episodes at 30k steps (seed 0), so no arm is at the time limit"
+CAMPAIGN: list[Experiment] = [
+    Experiment(
+        "navigation_3",
+        "Fig. navigation_3",
+        "SSOC with 3 options survives longer than SAC and SOC on the corridor",
+        (
+            Arm("ssoc", "ssoc", "corridor-rays-hard"),
+            Arm("ssoc-anchored", "ssoc", "corridor-rays-hard-anchored"),
+            Arm("sac", "sac", "corridor-rays-hard-sac"),
+            Arm("soc", "soc", "corridor-rays-hard-soc"),
+        ),
+        40_000,
+        metric="eval_length",
+        label="navigation_3",
+        observation=_HARD,
+        budget_reason=_HARD_BUDGET,
+    ),
+    Experiment(
+        "policy_4",
+        "Fig. policy_4",
+        "SSOC with 4 options beats SAC and SOC on the corridor",
+        (
+            Arm("ssoc", "ssoc", "corridor-rays-hard-4"),
+            Arm("sac", "sac", "corridor-rays-hard-sac"),
+            Arm("soc", "soc", "corridor-rays-hard-4-soc"),
+        ),
+        40_000,
+        metric="eval_length",
+        label="policy_4",
+        observation=_HARD,
+        budget_reason=_HARD_BUDGET,
+    ),
+    Experiment(
+        "ablations",
+        "Fig. ablations",
+        "Without the +1 reward SSOC (4 options) learns slower on the corridor",
+        (
+            Arm("ssoc", "ssoc", "corridor-rays-hard-4"),
+            Arm("ssoc-no-plus-one", "ssoc", "corridor-rays-hard-4-no-plus-one"),
+        ),
+        40_000,
+        metric="eval_length",
+        label="ablations",
+        observation=_HARD,
+        budget_reason=_HARD_BUDGET,
+    ),
+    Experiment(
+        "atari_soc",
+        "Fig. atari_soc",
+        "SSOC (2 options) survives longer than discrete SAC and SOC in River Raid",
+        (
+            Arm("ssoc", "ssoc", "riverraid-ram"),
+            Arm("sac", "sac-discrete", "riverraid-ram-sac"),
+            Arm("soc", "soc", "riverraid-ram-soc"),
+        ),
+        30_000,
+        metric="eval_length",
+        label="atari_soc",
+        observation="River Raid RAM (128 bytes)",
+        budget_reason=_RAM_BUDGET,
+    ),
+    Experiment(
+        "river_raid_3",
+        "Fig. river_raid_3",
+        "SSOC (3 options) survives longer than SOC with 3 options in River Raid",
+        (Arm("ssoc", "ssoc", "riverraid-ram-3"), Arm("soc", "soc", "riverraid-ram-3-soc")),
+        30_000,
+        metric="eval_length",
+        label="river_raid_3",
+        observation="River Raid RAM (128 bytes)",
+        budget_reason=_RAM_BUDGET,
+    ),
+]
 
 EXPERIMENTS: dict[str, Experiment] = {
     e.name: e
@@ -113,7 +210,60 @@ EXPERIMENTS: dict[str, Experiment] = {
             (Arm("ssoc", "ssoc", "duckietown"), Arm("ssoc-no-plus-one", "ssoc", "duckietown-no-plus-one")), 200_000,
         ),
     ]
+    + CAMPAIGN
 }  # fmt: skip
+
+
+def campaign_arm_dir(out: Path, arm: Arm) -> Path:
+    """Where a campaign arm's seeds live: ``OUT/runs/<preset>[+overrides]``, shared by every figure that has the
+    same arm (navigation_3's and policy_4's SAC are one set of runs)."""
+    name = arm.preset or arm.algo
+    if arm.overrides:
+        name += "+" + ",".join(f"{k}={v}" for k, v in sorted(arm.overrides.items()))
+    return Path(out) / "runs" / name
+
+
+def write_verdict(exp: Experiment, campaign_out: Path, out: Path) -> dict:
+    """Judge a campaign figure by the rule of :mod:`ssoc.experiments.verdict` and write ``OUT/verdict.json`` and
+    ``OUT/verdict.md`` (the final-evaluation table: mean, std, per-seed successes, and the verdict)."""
+    import json
+
+    import numpy as np
+
+    from ssoc.checkpoint import write_json_atomic
+    from ssoc.experiments.verdict import judge
+    from ssoc.presets import build_config
+
+    every = build_config(exp.arms[0].preset).eval_every
+    dirs = {a.label: campaign_arm_dir(campaign_out, a) for a in exp.arms}
+    res = judge(dirs, exp.subject, exp.comparators, exp.verdict_metric, exp.steps, every)
+    res.update(label=exp.label, claim=exp.claim, observation=exp.observation, budget_reason=exp.budget_reason)
+    write_json_atomic(Path(out) / "verdict.json", res)
+    lines = [f"{exp.label}: {exp.claim}", "", f"observation: {exp.observation}; budget {exp.steps} steps "
+             f"(env_steps_total): {exp.budget_reason}", "",
+             "| arm | seeds | final (mean +- std) | area (mean +- std) | successes per seed | env steps (mean) |",
+             "|---|---:|---:|---:|---|---:|"]  # fmt: skip
+    for arm, rows in res["arms"].items():
+        if not rows:
+            lines.append(f"| {arm} | 0 | - | - | - | - |")
+            continue
+        fin, area = np.array([r["final"] for r in rows]), np.array([r["area"] for r in rows])
+        succ = " ".join("-" if r["successes"] is None else f"{r['successes']}/{r['episodes']}" for r in rows)
+        steps = np.mean([r["env_steps_total"] for r in rows])
+        lines.append(f"| {arm} | {len(rows)} | {fin.mean():.1f} +- {fin.std():.1f} | {area.mean():.1f} +- "
+                     f"{area.std():.1f} | {succ} | {steps:.0f} |")  # fmt: skip
+    lines += ["", f"verdict: **{res['verdict']}**"]
+    for c, pair in res.get("pairs", {}).items():
+        parts = [
+            f"{m} {pair[m]['status']} ({pair[m]['difference']:+.1f}, spread {pair[m]['spread']:.1f})"
+            for m in ("final", "area")
+        ]
+        lines.append(f"- against {c}: {', '.join(parts)}{', at the ceiling' if pair['at_ceiling'] else ''}")
+    for arm, why in res.get("pending", {}).items():
+        lines.append(f"- {arm}: {why}")
+    (Path(out) / "verdict.md").write_text("\n".join(lines) + "\n")
+    json.dumps(res)
+    return res
 
 
 def get_experiment(name: str) -> Experiment:

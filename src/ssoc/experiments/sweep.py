@@ -15,6 +15,7 @@ import csv
 import json
 import multiprocessing as mp
 import os
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -57,7 +58,8 @@ def run_state(run_dir: Path, steps: int | None = None) -> str:
     path = run_dir / "summary.json"
     if path.is_file():
         summary = json.loads(path.read_text())
-        if steps is None or summary.get("steps", 0) >= steps or summary.get("agent_finished"):
+        used = summary.get("env_steps_total", 0) if summary.get("budget_steps") == "all" else summary.get("steps", 0)
+        if steps is None or used >= steps or summary.get("agent_finished"):
             return "done"
     if (run_dir / "checkpoint.pt").is_file():
         return "partial"
@@ -102,10 +104,14 @@ def run_one(spec: RunSpec | dict, progress: bool = False) -> dict[str, Any]:
 
 
 def plan_sweep(
-    arms: list[Arm], seeds: list[int], out: str | Path, overrides: dict[str, Any] | None = None
+    arms: list[Arm],
+    seeds: list[int],
+    out: str | Path,
+    overrides: dict[str, Any] | None = None,
+    arm_dir: Callable[[Arm], Path] | None = None,
 ) -> list[RunSpec]:
-    """The runs of a sweep, ``OUT/<label>/seed<N>``; validates every configuration before anything is written.
-    ``overrides`` (e.g. ``steps``) apply to every arm, on top of the arm's own."""
+    """The runs of a sweep, ``OUT/<label>/seed<N>`` (or ``arm_dir(arm)/seed<N>``); validates every configuration
+    before anything is written. ``overrides`` (e.g. ``steps``) apply to every arm, on top of the arm's own."""
     from ssoc.envs.factory import check_env_id
     from ssoc.presets import build_config
 
@@ -118,7 +124,7 @@ def plan_sweep(
         for seed in seeds:
             cfg = build_config(arm.preset, {**ov, "algo": arm.algo, "seed": seed})  # raises on bad input
             check_env_id(cfg.env)  # an unknown env is refused now, not at its first run
-            run_dir = Path(out) / arm.label / f"seed{seed}"
+            run_dir = (Path(out) / arm.label if arm_dir is None else arm_dir(arm)) / f"seed{seed}"
             check_existing_run(run_dir, cfg)
             specs.append(RunSpec(arm.label, arm.algo, seed, arm.preset, str(run_dir), ov))
     return specs
