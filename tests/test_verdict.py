@@ -76,8 +76,9 @@ def test_a_campaign_figure_end_to_end(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setitem(presets.PRESETS, "tiny-a", {**TINY, "algo": "sac"})
     monkeypatch.setitem(presets.PRESETS, "tiny-b", {**TINY, "algo": "sac", "lr": 1e-5})
-    exp = reproduce.Experiment("tiny_fig", "Fig. tiny", "a beats b", (Arm("a", "sac", "tiny-a"),
-                               Arm("b", "sac", "tiny-b")), 200, seeds=2, metric="eval_length", label="tiny_fig")  # fmt: skip
+    arms = (Arm("a", "sac", "tiny-a"), Arm("b", "sac", "tiny-b"))
+    exp = reproduce.Experiment("tiny_fig", "Fig. tiny", "a beats b", arms, 200, seeds=2, metric="eval_length",
+                               label="tiny_fig")  # fmt: skip
     monkeypatch.setitem(reproduce.EXPERIMENTS, "tiny_fig", exp)
     assert main(["reproduce", "tiny_fig", "--out", str(tmp_path), "--dry-run"]) == 0
     planned = [line.split()[0:3] for line in capsys.readouterr().out.splitlines() if " seed " in line]
