@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+from conftest import train_tiny_rays_ssoc
 from ssoc.cli import main
 
 TINY = ["--set", "hidden=[16]", "--set", "mlp_hidden=[16]", "--set", "learning_starts=20", "--set", "batch_size=8",
@@ -426,3 +427,41 @@ def test_sweep_warns_about_fields_an_arm_does_not_read(tmp_path, capsys):
     assert main([*argv, "--out", str(tmp_path / "sw"), "--dry-run"]) == 0
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["warning: algo sac does not read alpha_min: no effect"]
+
+
+@pytest.mark.parametrize("algo", ["ssoc", "sac"])
+def test_export_is_weights_only_and_evaluates_as_the_run(tmp_path, capsys, algo):
+    """`ssoc export RUN` writes the agent without replay or optimizer state; `ssoc eval FILE` gives the same
+    evaluation as the run directory, and writes beside the file."""
+    from ssoc.checkpoint import load_checkpoint
+
+    if algo == "ssoc":
+        run = train_tiny_rays_ssoc(tmp_path / "run")
+    else:
+        run = tmp_path / "run"
+        assert main(["train", "--preset", "corridor-rays-sac", "--steps", "60", "--out", str(run), *TINY]) == 0
+    assert main(["export", str(run), "--out", str(tmp_path / "kept" / "agent.pt")]) == 0
+    path = tmp_path / "kept" / "agent.pt"
+    assert path.stat().st_size < (run / "checkpoint.pt").stat().st_size / 2
+    ck = load_checkpoint(path)
+    assert ck["format"] == "ssoc-weights-1" and ck["algo"] == algo and "buffers" not in ck
+    assert "summary" in ck and ck["config"]["seed"] == 0
+
+    def optimizer_states(tree) -> list:  # noqa: ANN001
+        if isinstance(tree, dict):
+            return [v for k, v in tree.items() if k in ("optim", "beta_opt") and v] + [
+                x for v in tree.values() for x in optimizer_states(v)
+            ]
+        return [x for v in tree for x in optimizer_states(v)] if isinstance(tree, list) else []
+
+    assert optimizer_states(ck["agent"]) == []
+    assert main(["eval", str(run), "--episodes", "3"]) == 0
+    assert main(["eval", str(path), "--episodes", "3"]) == 0
+    from_run = json.loads((run / "eval.json").read_text())
+    from_file = json.loads((tmp_path / "kept" / "agent-eval.json").read_text())
+    assert from_file["per_episode"] == from_run["per_episode"]
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    capsys.readouterr()
+    assert main(["eval", str(tmp_path / "junk.pt")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "junk.pt" in err

@@ -55,7 +55,12 @@ def _add_train(sub: argparse._SubParsersAction) -> None:
 
 def _add_eval(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluate a trained run", description="Evaluate the policy of a run directory.")
-    p.add_argument("run_dir", type=Path, help="a run directory (config.json and checkpoint.pt)")
+    p.add_argument(
+        "run_dir",
+        type=Path,
+        help="a run directory (config.json and checkpoint.pt), or a weights file written by `ssoc export` (the "
+        "results then go beside it, as FILE-eval[...].json)",
+    )
     p.add_argument(
         "--episodes",
         type=int,
@@ -102,6 +107,18 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_train(sub)
     _add_eval(sub)
+    p = sub.add_parser(
+        "export",
+        help="write a run's trained agent as a small weights-only file",
+        description="Write the agent of a run directory as a weights-only file: its config and the networks it acts "
+        "with (SSOC: every option's policy and nested beta), no replay and no optimizer state. `ssoc eval FILE` "
+        "evaluates it without the run directory.",
+    )
+    p.add_argument("run_dir", type=Path, help="a run directory (config.json and checkpoint.pt)")
+    p.add_argument("--out", type=Path, help="the file to write (default RUN_DIR/agent.pt)")
+    p.add_argument(
+        "--checkpoint", choices=("last", "best"), default="last", help="the last checkpoint (default) or best.pt"
+    )
     p = sub.add_parser(
         "demo",
         help="the main job: train SSOC on the corridor with the demo preset, then evaluate",
@@ -431,6 +448,11 @@ def cmd_eval(args: argparse.Namespace) -> int:
         raise UserError(f"--video {args.video}: the video must end in .mp4 or .gif")
     if args.start_jitter is not None:  # before loading anything: the env would refuse it only in evaluate()
         check_start_jitter(args.start_jitter)
+    export = args.run_dir.is_file()
+    if export and (args.option_figures or args.checkpoint == "best"):
+        raise UserError(
+            f"{args.run_dir} is a weights file: --option-figures and --checkpoint best need a run directory"
+        )
     if args.option_figures and args.checkpoint == "best":  # they would replace the run's options.json
         raise UserError("--option-figures draws the run's last checkpoint (its options.json): drop --checkpoint best")
     deterministic = {"config": None, "mean": True, "sample": False}[args.actions]
@@ -452,7 +474,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     res = {**evaluate(agent, cfg, args.episodes, video=args.video), "deterministic": cfg.eval_deterministic}
     res["start_heading_jitter_deg"] = heldout_env_kwargs(cfg).get("start_heading_jitter_deg", 0.0)
     name += ".json"
-    write_json_atomic(Path(args.run_dir) / name, res)
+    where = args.run_dir.parent / f"{args.run_dir.stem}-{name}" if export else Path(args.run_dir) / name
+    write_json_atomic(where, res)
     msg = f"return {res['return_mean']:.3f} +- {res['return_std']:.3f}, length {res['length_mean']:.1f}"
     if "success_rate" in res:
         msg += f", success rate {res['success_rate']:.2f}"
@@ -462,6 +485,14 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
         written = write_option_figures(agent, cfg, args.run_dir)
         print("option figures: " + ", ".join(written.values()))
+    return 0
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from ssoc.trainer import export_weights
+
+    path = export_weights(args.run_dir, args.out, checkpoint=args.checkpoint)
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB): `ssoc eval {path}` evaluates it")
     return 0
 
 
@@ -548,6 +579,7 @@ def cmd_envs(args: argparse.Namespace) -> int:
 COMMANDS = {
     "train": cmd_train,
     "eval": cmd_eval,
+    "export": cmd_export,
     "demo": cmd_demo,
     "presets": cmd_presets,
     "envs": cmd_envs,

@@ -177,6 +177,15 @@ def load_run_config(run_dir: str | Path, *, warn: bool = True) -> RunConfig:
         raise UserError(f"{run_dir} is not a run directory (no config.json)")
     try:
         data = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise UserError(f"unreadable {path}: {e}") from e
+    return config_from_stored(data, path, warn=warn)
+
+
+def config_from_stored(data: dict, path: Path, *, warn: bool = True) -> RunConfig:
+    """The RunConfig of a stored ``{"config": {...}}`` (config.json, a weights export), retired fields dropped and
+    fields it predates filled in (:data:`ssoc.config.LEGACY_VALUES`, else today's defaults; ``warn``: say so)."""
+    try:
         stored = {k: v for k, v in dict(data["config"]).items() if k not in RETIRED_FIELDS}
         missing = sorted(set(field_names()) - set(stored))
         legacy = {k: LEGACY_VALUES[k] for k in missing if k in LEGACY_VALUES}
@@ -760,6 +769,47 @@ class Trainer:
             close_agent()
 
 
+EXPORT_FORMAT = "ssoc-weights-1"
+
+
+def _weights_only(tree: Any) -> Any:
+    """An agent state dict without optimizer states (the ``optim`` / ``beta_opt`` entries, emptied)."""
+    if isinstance(tree, dict):
+        return {k: {} if k in ("optim", "beta_opt") else _weights_only(v) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_weights_only(v) for v in tree]
+    return tree
+
+
+def export_weights(run_dir: str | Path, out: str | Path | None = None, checkpoint: str = "last") -> Path:
+    """Write the run's trained agent as a weights-only file (default ``RUN_DIR/agent.pt``): its config and the
+    networks it acts with (SSOC: every option's policy and nested beta), no replay, no optimizer state. ``ssoc eval``
+    and :func:`load_agent` take the file in place of a run directory, so the agent stays checkable after its
+    machine is gone."""
+    run_dir = Path(run_dir)
+    cfg, agent, env = load_agent(run_dir, checkpoint=checkpoint)
+    env.close()
+    info = json.loads((run_dir / "config.json").read_text())
+    state = {
+        "format": EXPORT_FORMAT,
+        "algo": cfg.algo,
+        "config": info["config"],
+        "run": {k: v for k, v in info.items() if k != "config"},
+        "source": f"{run_dir.name}/{'checkpoint.pt' if checkpoint == 'last' else BEST_CHECKPOINT}",
+        "agent": _weights_only(agent.state_dict()),
+    }
+    for name in ("summary.json", "options.json"):
+        if (run_dir / name).is_file():
+            state[name.removesuffix(".json")] = (run_dir / name).read_text()
+    out = run_dir / "agent.pt" if out is None else Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_atomic(state, out)
+    close = getattr(agent, "close", None)
+    if close is not None:
+        close()
+    return out
+
+
 def load_agent(
     run_dir: str | Path,
     device: str | None = None,
@@ -768,11 +818,14 @@ def load_agent(
 ) -> tuple[RunConfig, Agent, gym.Env]:
     """Config, agent (weights from the run's checkpoint) and an environment, for evaluation.
 
+    ``run_dir``: a run directory, or a weights-only file written by :func:`export_weights`.
     ``eval_deterministic`` replaces the run's rule for evaluation actions (policy mean vs. sampled).
     ``checkpoint``: "last" (checkpoint.pt) or "best" (best.pt, kept by ``save_best``)."""
     run_dir = Path(run_dir)
     if checkpoint not in ("last", "best"):
         raise UserError(f"checkpoint {checkpoint!r}: choose last or best")
+    if run_dir.is_file():
+        return _load_export(run_dir, device, eval_deterministic)
     cfg = load_run_config(run_dir)
     if device:
         cfg.device = device
@@ -797,4 +850,23 @@ def load_agent(
         agent.load_state_dict(ck["agent"])
     except (KeyError, RuntimeError, ValueError) as e:
         raise CheckpointError(f"checkpoint in {run_dir} does not match its config.json: {mismatch_summary(e)}") from e
+    return cfg, agent, env
+
+
+def _load_export(path: Path, device: str | None, eval_deterministic: bool | None) -> tuple[RunConfig, Agent, gym.Env]:
+    ck = load_checkpoint(path, device or "cpu")
+    if ck.get("format") != EXPORT_FORMAT:
+        raise CheckpointError(f"{path} is not an ssoc weights export (ssoc export RUN_DIR writes one)")
+    cfg = config_from_stored(ck, path)
+    if device:
+        cfg.device = device
+    if eval_deterministic is not None:
+        cfg.eval_deterministic = eval_deterministic
+    setup_torch(cfg)
+    env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
+    agent = make_agent(cfg, env.observation_space, env.action_space)
+    try:
+        agent.load_state_dict(ck["agent"])
+    except (KeyError, RuntimeError, ValueError) as e:
+        raise CheckpointError(f"{path} does not match its own config: {mismatch_summary(e)}") from e
     return cfg, agent, env

@@ -307,6 +307,8 @@ class SACLearner(nn.Module):
         return {**{k: o.state_dict() for k, o in self.optimizers().items()}, "updates": self.updates}
 
     def load_optim_state_dict(self, sd: dict) -> None:
+        if not sd:  # a weights-only export (ssoc export): acting needs no optimizer
+            return
         for k, o in self.optimizers().items():
             o.load_state_dict(sd[k])
         self.updates = int(sd["updates"])
