@@ -1,4 +1,4 @@
-"""ssoc/Duckietown-v0 and ssoc/DuckietownArrows-v0 on the real simulator (runs in .venv-duckietown).
+"""ssoc/Duckietown-v0, ssoc/DuckietownArrows-v0 and their state versions on the real simulator (.venv-duckietown).
 
 `make test` runs this file with ``.venv-duckietown/bin/python``; in the main venv (numpy 2, no simulator)
 everything but the missing-extra check is skipped.
@@ -148,6 +148,14 @@ def test_check_env(lane_env, arrows_env):
 
     check_env(lane_env.unwrapped, skip_render_check=True)
     check_env(arrows_env.unwrapped, skip_render_check=True)
+
+
+@needs_sim
+def test_check_env_state(state_env, arrows_state_env):
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(state_env.unwrapped, skip_render_check=True)
+    check_env(arrows_state_env.unwrapped, skip_render_check=True)
 
 
 @needs_sim
@@ -307,3 +315,247 @@ def test_non_finite_action_never_reaches_the_simulator(lane_env, monkeypatch):
     assert sent == []
     lane_env.step(np.array([0.0], np.float32))  # the episode goes on
     assert len(sent) == 1
+
+
+# ---------------------------------------------------------------- state observations (no rendering)
+@pytest.fixture(scope="module")
+def state_env():
+    env = gym.make("ssoc/DuckietownState-v0", render_mode="rgb_array")
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def arrows_state_env():
+    env = gym.make("ssoc/DuckietownArrowsState-v0")
+    yield env
+    env.close()
+
+
+@pytest.fixture
+def count_renders(monkeypatch):
+    """Count the simulator's camera renders (``Simulator._render_img``, the OpenGL work behind ``render_obs``)."""
+    import gym_duckietown.simulator as simulator
+
+    calls = []
+    real = simulator.Simulator._render_img
+
+    def counting(self, *args, **kwargs):
+        calls.append(1)
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(simulator.Simulator, "_render_img", counting)
+    return calls
+
+
+def test_state_ids_are_registered_with_the_image_ids_limits():
+    for state_id, image_id in (
+        ("ssoc/DuckietownState-v0", "ssoc/Duckietown-v0"),
+        ("ssoc/DuckietownArrowsState-v0", "ssoc/DuckietownArrows-v0"),
+    ):
+        spec, image = gym.spec(state_id), gym.spec(image_id)
+        assert spec.entry_point == image.entry_point and spec.kwargs == {"observation": "state"}
+        assert spec.max_episode_steps == image.max_episode_steps
+
+
+def test_unknown_observation_is_refused_before_the_simulator_starts():
+    from ssoc.envs.duckietown import DuckietownArrowsEnv, DuckietownEnv
+
+    for cls in (DuckietownEnv, DuckietownArrowsEnv):
+        with pytest.raises(ValueError, match="observation must be one of"):
+            cls(observation="rays")
+
+
+@needs_sim
+def test_state_spaces_and_observation(state_env, arrows_state_env):
+    from ssoc.envs.duckietown import STATE_FEATURES
+
+    assert len(STATE_FEATURES) == 10
+    env = state_env
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    assert env.observation_space == gym.spaces.Box(-2.0, 2.0, (10,), np.float32)
+    assert env.spec.max_episode_steps == 1500 and env.unwrapped.map_name == "zigzag_dists"
+    obs, info = env.reset(seed=0)
+    assert obs.shape == (10,) and obs.dtype == np.float32 and env.observation_space.contains(obs)
+    for k in range(20):
+        obs, *_ = env.step(np.array([np.sin(k / 4)], np.float32))
+        assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+    sim = env.unwrapped.sim
+    lane = sim.get_lane_pos2(sim.cur_pos, sim.cur_angle)
+    np.testing.assert_allclose(obs[:3], [lane.dist / 0.3, np.sin(lane.angle_rad), lane.dot_dir], atol=1e-6)
+    assert 0.5 < obs[3] < 1.0  # speed / 0.25 m/s: ~0.24 m/s once under way
+
+    u = arrows_state_env.unwrapped
+    assert arrows_state_env.spec.max_episode_steps == 500 and u.map_name == "udem1"
+    space = arrows_state_env.observation_space
+    assert space.shape == (13,) and space.dtype == np.float32
+    np.testing.assert_array_equal(space.low, [-2.0] * 10 + [0.0] * 3)
+    np.testing.assert_array_equal(space.high, [2.0] * 10 + [1.0] * 3)
+
+
+@needs_sim
+def test_state_steps_render_nothing(state_env, arrows_state_env, lane_env, count_renders):
+    for env in (state_env, arrows_state_env):
+        env.reset(seed=3)
+        for _ in range(10):
+            env.step(np.array([0.1], np.float32))
+    assert count_renders == []
+    assert type(state_env.unwrapped.sim).render_obs(state_env.unwrapped.sim) is None
+    lane_env.reset(seed=3)  # the image version renders at reset and at every step: the counter works
+    lane_env.step(np.array([0.1], np.float32))
+    assert len(count_renders) == 2
+
+
+@needs_sim
+def test_state_render_on_demand_matches_the_image_version(state_env, lane_env, count_renders):
+    actions = [np.array([np.sin(k / 5)], np.float32) for k in range(12)]
+    for env in (state_env, lane_env):
+        env.reset(seed=7)
+        for a in actions:
+            env.step(a)
+    n = len(count_renders)
+    rgb = state_env.render()  # the camera image, rendered only now
+    assert len(count_renders) == n + 1
+    assert rgb.shape == (120, 160, 3) and rgb.dtype == np.uint8
+    assert np.array_equal(rgb, lane_env.render())
+    assert np.array_equal(state_env.unwrapped.lane_state(), lane_env.unwrapped.lane_state())  # either observation
+
+
+def _roll(env, seed, actions, options=None):
+    """(position, heading, reward, terminated, truncated, offroad) at every step until the episode ends."""
+    obs, info = env.reset(seed=seed, options=options)
+    out = [(tuple(info["position"]), info["heading"], 0.0, False, False, False)]
+    for a in actions:
+        obs, r, terminated, truncated, info = env.step(a)
+        out.append((tuple(info["position"]), info["heading"], r, terminated, truncated, info["offroad"]))
+        if terminated or truncated:
+            break
+    return out
+
+
+@needs_sim
+def test_state_trajectory_equals_image_trajectory(state_env, lane_env, arrows_state_env, arrows_env):
+    """Same seed, same actions: the same poses, rewards and terminations as the image version (to the bit)."""
+    rng = np.random.default_rng(0)
+    actions = [np.array([a], np.float32) for a in rng.uniform(-1, 1, 200)]
+    ended = 0
+    for seed in (0, 1, 4):  # 89, 64 and 28 steps, each ended by leaving the road
+        a, b = _roll(state_env, seed, actions), _roll(lane_env, seed, actions)
+        assert a == b
+        ended += a[-1][3] and a[-1][2] == -1.0
+    assert ended == 3
+    steer = [np.array([0.15 * np.sin(k / 10)], np.float32) for k in range(100)]
+    a = _roll(arrows_state_env, 5, steer, {"goal": 2})
+    assert a == _roll(arrows_env, 5, steer, {"goal": 2})
+
+
+@needs_sim
+def test_state_seeding_is_reproducible(state_env):
+    def roll(seed):
+        obs, _ = state_env.reset(seed=seed)
+        out = [obs]
+        for k in range(15):
+            obs, *_ = state_env.step(np.array([np.sin(k / 3)], np.float32))
+            out.append(obs)
+        return np.stack(out)
+
+    a, b, c = roll(5), roll(6), roll(5)
+    assert np.array_equal(a, c) and not np.array_equal(a, b)
+
+
+@needs_sim
+def test_lane_distance_and_angle_signs_when_steering(state_env):
+    """From the lane centre on a straight (heading south on zigzag_dists' tile (1, 3)): steering left (+) moves the
+    robot left of the lane centre, which the simulator's get_lane_pos2 counts negative (angle too); right, positive.
+    The yaw rate is positive turning left; the lane ahead is straight (heading changes 0, no intersection)."""
+    start = (1.3 * TS, 3.1 * TS, -np.pi / 2)
+    obs, _ = state_env.reset(seed=0, options={"start_pose": start})
+    assert abs(obs[0]) < 0.01 and abs(obs[1]) < 1e-3 and obs[2] > 0.999
+    np.testing.assert_array_equal(obs[[3, 4]], [0.0, 0.0])  # at rest
+    np.testing.assert_allclose(obs[5:], 0.0, atol=1e-3)
+    drives = {}
+    for steer, sign in ((0.3, -1.0), (-0.3, 1.0)):
+        obs, _ = state_env.reset(seed=0, options={"start_pose": start})
+        states = []
+        for _ in range(40):
+            obs, r, terminated, _, _ = state_env.step(np.array([steer], np.float32))
+            assert not terminated
+            states.append(obs)
+        drives[steer] = states = np.stack(states)
+        assert sign * obs[0] > 0.2 and sign * obs[1] > 0.5  # ~8 cm off the centre, turned ~35 degrees away
+        assert -sign * obs[4] > 0.2  # yaw rate / 2.5 rad/s: > 0 when turning left (0.3 -> 0.66 rad/s)
+        dists = states[12:, 0]
+        assert np.all(np.sign(dists) == sign) and np.all(sign * np.diff(dists) > 0)
+    np.testing.assert_allclose(drives[0.3][:, [0, 1, 4]], -drives[-0.3][:, [0, 1, 4]], atol=2e-3)  # mirror images
+
+
+def _follow_lane(obs):
+    """A linear state-feedback lane follower (signs of STATE_FEATURES; gains picked by hand)."""
+    return float(np.clip(1.0 * obs[0] + 2.0 * obs[1] + 1.5 * obs[5] - 0.5 * obs[4], -1.0, 1.0))
+
+
+@needs_sim
+def test_state_suffices_to_drive_and_the_lane_ahead_predicts_the_turns(state_env):
+    """The lane follower above keeps zigzag_dists' road for 600 steps (9 tiles, S-bends) on the state alone, and
+    the lane's heading change sampled 0.15 m ahead (h_1) matches the robot's own heading change over its next
+    0.15 m (~18 steps at 8.2 mm/step): left curves > 0, right curves < 0."""
+    obs, info = state_env.reset(seed=0, options={"start_pose": (1.3 * TS, 6.1 * TS, -np.pi / 2)})
+    headings, h1, tiles = [], [], set()
+    for _ in range(600):
+        obs, r, terminated, truncated, info = state_env.step(np.array([_follow_lane(obs)], np.float32))
+        assert r == 0.0 and not terminated
+        headings.append(info["heading"])
+        h1.append(obs[5] * np.pi / 2)
+        tiles.add(info["tile"])
+    assert len(tiles) >= 8
+    turned = np.angle(np.exp(1j * (np.array(headings[18:]) - headings[:-18])))
+    h1 = np.array(h1[:-18])
+    assert h1.max() > 0.5 and h1.min() < -0.5  # both left and right curves on the way
+    assert np.corrcoef(h1, turned)[0, 1] > 0.9
+    assert np.median(np.abs(h1 - turned)) < 0.1
+
+
+@needs_sim
+def test_arrows_state_ends_with_the_goal_one_hot_and_nothing_else_tells_the_goal(arrows_state_env):
+    """The vector's last 3 entries are the goal one-hot; the first 10 (the lane state) are the same for every goal
+    along the same drive, so only the one-hot tells the way. intersection_ahead rises to 1 at the first T."""
+    env = arrows_state_env
+    drives = {}
+    for goal in range(3):
+        obs, info = env.reset(seed=2, options={"goal": goal})
+        assert obs[-3:].tolist() == [float(k == goal) for k in range(3)]
+        states = [obs[:10]]
+        for _ in range(70):  # along the start lane into the first T-intersection (3, 3)
+            obs, r, terminated, _, info = env.step(np.array([_follow_lane(obs)], np.float32))
+            assert not terminated and obs[-3:].tolist() == [float(k == goal) for k in range(3)]
+            states.append(obs[:10])
+        drives[goal] = np.stack(states)
+        assert info["tile"] == (3, 3)
+    assert np.array_equal(drives[0], drives[1]) and np.array_equal(drives[0], drives[2])
+    near = drives[0][:, 9]
+    assert near[0] < near.max() and near[-1] == 1.0 and np.all(np.diff(near) >= 0)
+    np.testing.assert_array_equal(drives[0][-1, 5:9], 0.0)  # inside the T the lane-ahead samples go straight on
+
+
+@needs_sim
+def test_arrows_state_reaches_every_goal_with_state_and_goal_only(arrows_state_env):
+    """A scripted driver that reads only the state vector: the lane follower, and inside each T-intersection
+    (intersection_ahead == 1) a constant turn chosen by the goal one-hot and the count of T's passed."""
+    env = arrows_state_env
+    turns = {0: (0.3, 0.3), 1: (0.3, -0.7), 2: (-0.7, -0.7)}  # left ~0.6 rad/s, right ~1.5 rad/s
+    for goal in range(3):
+        obs, _ = env.reset(seed=goal)
+        g = int(np.argmax(obs[-3:]))
+        passed, inside = -1, False
+        while True:
+            if obs[9] >= 1.0:
+                passed += not inside
+                inside = True
+                a = turns[g][min(passed, 1)]
+            else:
+                inside = False
+                a = _follow_lane(obs)
+            obs, r, terminated, truncated, info = env.step(np.array([a], np.float32))
+            if terminated or truncated:
+                break
+        assert info["success"] and info["goal_reached"] == g and r == 1.0 and not truncated

@@ -31,6 +31,14 @@ the installed package. This module never imports torch or the agents.
 
 ``ssoc/DuckietownArrows-v0`` (:class:`DuckietownArrowsEnv`): see its docstring.
 
+``ssoc/DuckietownState-v0`` and ``ssoc/DuckietownArrowsState-v0`` (``observation="state"`` on either class): the
+same simulator, actions, rewards, terminations, time limits and seeding, observing a small ``float32`` vector of
+the robot's lane-relative state instead of the camera image (:data:`STATE_FEATURES`). The simulator is then a
+subclass whose ``render_obs`` returns ``None``, so neither ``reset`` nor ``step`` renders anything: the simulator's
+own ``step`` still runs its physics (``update_physics``), pose check (``_valid_pose``) and done signal; only its
+camera image and its shaped reward (which the env discards) are skipped. ``render()`` renders the camera image on
+demand. The state versions step ~3-5x as fast as the image versions (``docs/envs.md``).
+
 Speed: about 150-200 steps/s on one core (``PYGLET_DEBUG_GL=0`` is set before pyglet is imported; it turns off
 pyglet's per-call GL error checks). Keep one simulator per process: they share one OpenGL context.
 """
@@ -51,11 +59,34 @@ from gymnasium import spaces
 from ssoc.envs.external import DUCKIETOWN_INSTALL, MissingExtraError
 from ssoc.envs.wrappers import rgb_to_gray
 
-__all__ = ["DuckietownArrowsEnv", "DuckietownEnv", "import_simulator"]
+__all__ = ["STATE_FEATURES", "DuckietownArrowsEnv", "DuckietownEnv", "import_simulator"]
 
 CAMERA_WIDTH, CAMERA_HEIGHT = 160, 120
 CROP_TOP = 30  # rows 0..29 are sky / horizon
 REWARD_INVALID_POSE = -1000  # gym_duckietown.simulator.REWARD_INVALID_POSE
+OBSERVATIONS = ("image", "state")
+INTERSECTIONS = ("3way", "4way")  # tile kinds where the lane-ahead samples stop following a lane
+
+# The state observation (observation="state"): index -> meaning, each scaled to roughly [-1, 1].
+LANE_DIST_SCALE = 0.3  # metres: a straight tile spans -0.41..+0.18 m around the right lane's centre (right > 0)
+SPEED_SCALE = 0.25  # m/s: speed 0.35 settles at 0.245 m/s
+YAW_RATE_SCALE = 2.5  # rad/s: steering +-5 settles at +-2.23 rad/s
+HEADING_SCALE = math.pi / 2  # a quarter turn of the lane ahead reads 1
+LOOKAHEAD_STEP = 0.15  # metres between the lane samples ahead
+LOOKAHEAD_N = 4  # samples at 0.15, 0.30, 0.45, 0.60 m ahead (~2.5 s of driving)
+LOOKAHEAD_SCAN_N = 3  # the path ahead is checked for intersections every 0.05 m
+STATE_FEATURES: tuple[str, ...] = (
+    "lane_dist",  # get_lane_pos2's signed distance from the lane centre (> 0: right of it) / LANE_DIST_SCALE
+    "lane_angle_sin",  # sin of its angle_rad, the heading relative to the lane direction (> 0: pointing right)
+    "lane_angle_cos",  # its cosine (get_lane_pos2's dot_dir)
+    "speed",  # forward velocity (the dynamics' state) / SPEED_SCALE
+    "yaw_rate",  # angular velocity (> 0: turning left) / YAW_RATE_SCALE
+    *(f"lane_heading_ahead_{k}" for k in range(1, LOOKAHEAD_N + 1)),  # lane heading change k * 0.15 m ahead
+    "intersection_ahead",  # 1 - (distance to the first intersection tile ahead) / 0.65 m; 1 inside, 0 none
+)
+INTERSECTION_RANGE = LOOKAHEAD_N * LOOKAHEAD_STEP + LOOKAHEAD_STEP / LOOKAHEAD_SCAN_N  # 0.65 m
+I_AHEAD, I_INTERSECTION = 5, 5 + LOOKAHEAD_N  # indices of h_1 and of intersection_ahead
+STATE_BOUND = 2.0  # every lane feature is clipped to [-2, 2] (random drives stayed within [-1.6, 1.6])
 
 
 def import_simulator() -> Any:
@@ -106,6 +137,43 @@ def _cache_texture_lookup() -> None:
     simulator.get_texture_file = get_texture_file
 
 
+_STATE_SIMULATORS: dict[type, type] = {}
+
+
+def _state_simulator(sim_cls: type) -> type:
+    """A subclass of the simulator class whose ``render_obs`` does nothing (returns ``None``).
+
+    The simulator's ``reset`` and ``step`` end with ``render_obs`` (the camera image through OpenGL); the subclass
+    skips that, and the shaped reward that ``step`` computes for a valid pose (``compute_reward``, discarded by
+    the env: its reward comes from the pose check alone). The physics, the pose check, the done signal and the
+    random draws are the simulator's own. ``camera_image`` is the original ``render_obs``, for ``render()``.
+    """
+    if sim_cls not in _STATE_SIMULATORS:
+
+        class StateSimulator(sim_cls):  # type: ignore[misc, valid-type]
+            def render_obs(self, segment: bool = False) -> None:
+                return None
+
+            def compute_reward(self, pos: Any, angle: float, speed: float) -> float:
+                return 0.0  # the shaped reward of a valid pose, which the env discards (~0.4 ms a step)
+
+            def camera_image(self, segment: bool = False) -> np.ndarray:
+                return super().render_obs(segment=segment)
+
+        StateSimulator.__name__ = StateSimulator.__qualname__ = f"State{sim_cls.__name__}"
+        _STATE_SIMULATORS[sim_cls] = StateSimulator
+    return _STATE_SIMULATORS[sim_cls]
+
+
+def _heading(tangent: np.ndarray) -> float:
+    """The simulator's heading angle of a direction ``(x, y, z)`` (0 towards +x, pi/2 towards -z)."""
+    return math.atan2(-float(tangent[2]), float(tangent[0]))
+
+
+def _wrap(angle: float) -> float:
+    return math.remainder(angle, 2 * math.pi)
+
+
 class DuckietownEnv(gym.Env):
     """Lane keeping in Gym-Duckietown with the paper's sparse reward (``-1`` off the road, else ``0``).
 
@@ -118,6 +186,15 @@ class DuckietownEnv(gym.Env):
         frame_rate: simulated steps per second (the simulator's default, 30).
         accept_start_angle_deg: random starts are at most this far from the lane direction.
         crop_rows: ``(start, stop)`` camera rows kept (default ``(30, 120)``: the sky and horizon are dropped).
+        observation: ``"image"`` (the gray camera image) or ``"state"`` (the vector :data:`STATE_FEATURES`, no
+            rendering; ids ``ssoc/DuckietownState-v0`` and ``ssoc/DuckietownArrowsState-v0``).
+
+    State observation, ``Box(-2, 2, (10,), float32)`` (see :meth:`lane_state`): ``[lane_dist / 0.3 m,
+    sin(lane_angle), cos(lane_angle), speed / 0.25 m/s, yaw_rate / 2.5 rad/s, h_1 .. h_4, intersection_ahead]``,
+    with ``lane_dist``, ``lane_angle`` the simulator's ``get_lane_pos2`` (> 0: right of the lane centre /
+    pointing right of the lane direction), ``h_k`` the lane's heading change ``k * 0.15`` m ahead along its
+    curve over pi/2 (a left curve > 0; ``yaw_rate`` > 0 turning left) and ``intersection_ahead`` how near the
+    next intersection tile is.
 
     ``reset(options={"start_pose": (x, z, heading)})`` starts the episode at that pose (metres, radians, the
     simulator's frame: heading 0 drives towards +x, pi/2 towards -z) instead of a random one.
@@ -136,10 +213,19 @@ class DuckietownEnv(gym.Env):
         frame_rate: int = 30,
         accept_start_angle_deg: float = 60.0,
         crop_rows: tuple[int, int] = (CROP_TOP, CAMERA_HEIGHT),
+        observation: str = "image",
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
         Sim = import_simulator()
+        from gym_duckietown.exceptions import NotInLane
+
+        self._not_in_lane = NotInLane
+        self.observation = observation
+        if observation == "state":
+            Sim = _state_simulator(Sim)
         self.render_mode = render_mode
         self.map_name = map_name or self.default_map
         self.speed = float(speed)
@@ -163,17 +249,20 @@ class DuckietownEnv(gym.Env):
         self._map_start = (self.sim.user_tile_start, self.sim.start_pose)  # (None, None): random starts
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.image_space = spaces.Box(0, 255, shape=(r1 - r0, CAMERA_WIDTH, 1), dtype=np.uint8)
+        n = len(STATE_FEATURES)
+        self.state_space = spaces.Box(-STATE_BOUND, STATE_BOUND, shape=(n,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
         self._rgb: np.ndarray | None = None
         self._steps = 0
         self._done = True
+        self._started = False  # reset() was called
 
     # ------------------------------------------------------------------ hooks for the arrow variant
     def _setup_map(self) -> None:
         pass
 
     def _make_observation_space(self) -> spaces.Space:
-        return self.image_space
+        return self.state_space if self.observation == "state" else self.image_space
 
     def _before_reset(self, options: dict[str, Any] | None) -> None:
         """Called before the simulator's reset (e.g. to set its start pose)."""
@@ -182,8 +271,8 @@ class DuckietownEnv(gym.Env):
         """Called after the simulator's reset; may return a re-rendered first camera image."""
         return None
 
-    def _observe(self, rgb: np.ndarray) -> Any:
-        return self._image(rgb)
+    def _observe(self, rgb: np.ndarray | None) -> Any:
+        return self.lane_state() if self.observation == "state" else self._image(rgb)
 
     def _outcome(self, offroad: bool) -> tuple[float, bool, dict[str, Any]]:
         """(reward, terminated, extra info) of a step."""
@@ -216,6 +305,69 @@ class DuckietownEnv(gym.Env):
         r0, r1 = self.crop_rows
         return rgb_to_gray(np.ascontiguousarray(rgb[r0:r1]))
 
+    def lane_state(self) -> np.ndarray:
+        """The state observation of the current pose (:data:`STATE_FEATURES`), computed without rendering (with
+        either ``observation``).
+
+        ``lane_dist`` and the lane angle are the simulator's ``get_lane_pos2`` (the lane is the curve of the
+        current tile that the simulator picks by heading: the right lane when driving along the road; inside an
+        intersection the curve whose direction best matches the heading). ``speed`` and ``yaw_rate`` are the
+        velocities of the simulator's dynamics (they lag the commands: a 0.15 s delay, then time constants of
+        0.2 s and 0.25 s). The lane ahead is followed from the closest lane point in steps of 0.15 m: a step
+        along the current tangent, then the simulator's ``closest_curve_point`` there (heading along the tangent)
+        gives the next point and tangent (on a curve the samples lie a little closer than ``k * 0.15`` m along
+        the lane: up to ~17 % in the tightest right curves). The path is checked every 0.05 m: from the first
+        point on an intersection (a ``3way`` / ``4way`` tile) or off the drivable tiles, the samples go straight
+        on, so they never say which way an intersection is left; ``intersection_ahead`` is ``1 - d / 0.65`` for
+        an intersection first met ``d`` metres ahead (``1`` inside one, ``0`` for none within 0.6 m). Where the
+        robot's own position is in no lane (a pose the simulator rejects, so only on the terminal step), the
+        lane entries are 0 and ``lane_angle_cos`` is 1.
+
+        Signs are the simulator's (measured; its code comments say the opposite): ``lane_dist > 0`` right of the
+        lane centre, ``lane_angle > 0`` pointing right of the lane direction. ``yaw_rate`` and the lane heading
+        changes are > 0 turning left (counter-clockwise seen from above), as a positive steering action.
+        """
+        sim = self.sim
+        out = np.zeros(len(STATE_FEATURES), np.float64)
+        out[2] = 1.0
+        _, vel = sim.state.TSE2_from_state()  # se(2) velocity: [[0, -w, vx], [w, 0, vy], [0, 0, 0]]
+        out[3] = float(vel[0, 2]) / SPEED_SCALE
+        out[4] = float(vel[1, 0]) / YAW_RATE_SCALE
+        pos, angle = sim.cur_pos, sim.cur_angle
+        try:
+            lane = sim.get_lane_pos2(pos, angle)
+        except self._not_in_lane:
+            return np.clip(out, -STATE_BOUND, STATE_BOUND).astype(np.float32)
+        out[0] = float(lane.dist) / LANE_DIST_SCALE
+        out[1] = math.sin(float(lane.angle_rad))
+        out[2] = float(lane.dot_dir)
+        point, tangent = sim.closest_curve_point(pos, angle)
+        heading0 = heading = _heading(tangent)
+        following = not self._at_intersection(pos)
+        if not following:
+            out[I_INTERSECTION] = 1.0
+        sub = LOOKAHEAD_STEP / LOOKAHEAD_SCAN_N
+        for k in range(LOOKAHEAD_N):
+            if following:
+                for j in range(1, LOOKAHEAD_SCAN_N + 1):
+                    q = point + j * sub * tangent
+                    tile = sim._get_tile(*sim.get_grid_coords(q))
+                    if tile is None or not tile["drivable"] or self._at_intersection(q, tile):
+                        following = False
+                        if tile is not None and tile["drivable"]:
+                            out[I_INTERSECTION] = 1.0 - (k * LOOKAHEAD_STEP + j * sub) / INTERSECTION_RANGE
+                        break
+            point = point + LOOKAHEAD_STEP * tangent
+            if following:
+                point, tangent = sim.closest_curve_point(point, heading)
+                heading = _heading(tangent)
+            out[I_AHEAD + k] = _wrap(heading - heading0) / HEADING_SCALE
+        return np.clip(out, -STATE_BOUND, STATE_BOUND).astype(np.float32)
+
+    def _at_intersection(self, point: np.ndarray, tile: dict | None = None) -> bool:
+        tile = self.sim._get_tile(*self.sim.get_grid_coords(point)) if tile is None else tile
+        return tile is not None and str(tile["kind"]).startswith(INTERSECTIONS)
+
     def _pose_info(self) -> dict[str, Any]:
         x, _, z = self.sim.cur_pos
         return {
@@ -241,6 +393,7 @@ class DuckietownEnv(gym.Env):
         if rgb is not None:
             self._rgb = rgb
         self._done = False
+        self._started = True
         return self._observe(self._rgb), {**self._pose_info(), "offroad": False, **self._reset_info()}
 
     def _reset_info(self) -> dict[str, Any]:
@@ -269,9 +422,11 @@ class DuckietownEnv(gym.Env):
         return self._observe(rgb), float(reward), bool(terminated), truncated, info
 
     def render(self) -> np.ndarray | None:
-        if self.render_mode == "rgb_array":
-            return None if self._rgb is None else self._rgb.copy()
-        return None
+        if self.render_mode != "rgb_array":
+            return None
+        if self.observation == "state":  # rendered on demand (the steps render nothing)
+            return self.sim.camera_image() if self._started else None
+        return None if self._rgb is None else self._rgb.copy()
 
     def close(self) -> None:
         sim = getattr(self, "sim", None)
@@ -306,7 +461,11 @@ class DuckietownArrowsEnv(DuckietownEnv):
     each ends the episode (``terminated``); ``0`` otherwise. Time limit: 500 steps (a scripted driver needs
     217-311 steps for the three paths, seeds 0-19).
 
-    Observation: ``Dict(image=(90, 160, 1) uint8, goal=(3,) float32 one-hot)``.
+    Observation: ``Dict(image=(90, 160, 1) uint8, goal=(3,) float32 one-hot)``; with ``observation="state"``
+    (``ssoc/DuckietownArrowsState-v0``) a ``float32`` vector of 13: the lane state of :class:`DuckietownEnv`
+    (10, :data:`STATE_FEATURES`) followed by the goal one-hot (3, the vector's tail). Nothing in it tells which
+    way the goal's route turns (the lane ahead is the simulator's, the same for every goal; the signs are not
+    observed): the one-hot is the cue.
     """
 
     default_map = "udem1"
@@ -372,6 +531,11 @@ class DuckietownArrowsEnv(DuckietownEnv):
             self._signs[key] = obj
 
     def _make_observation_space(self) -> spaces.Space:
+        if self.observation == "state":  # the lane state, then the goal one-hot at the end ("tail:3")
+            n = len(STATE_FEATURES)
+            low = np.concatenate([np.full(n, -STATE_BOUND), np.zeros(self.n_goals)]).astype(np.float32)
+            high = np.concatenate([np.full(n, STATE_BOUND), np.ones(self.n_goals)]).astype(np.float32)
+            return spaces.Box(low, high, dtype=np.float32)
         return spaces.Dict({"image": self.image_space, "goal": spaces.Box(0.0, 1.0, (self.n_goals,), np.float32)})
 
     def _before_reset(self, options: dict[str, Any] | None) -> None:
@@ -393,11 +557,15 @@ class DuckietownArrowsEnv(DuckietownEnv):
         route = self.ROUTES[self.goal]
         for (point, turn), obj in self._signs.items():
             obj.visible = route.get(point) == turn
+        if self.observation == "state":
+            return None
         return self.sim.render_obs()  # the simulator rendered its first image before the signs were set
 
-    def _observe(self, rgb: np.ndarray) -> Any:
+    def _observe(self, rgb: np.ndarray | None) -> Any:
         onehot = np.zeros(self.n_goals, np.float32)
         onehot[self.goal] = 1.0
+        if self.observation == "state":
+            return np.concatenate([self.lane_state(), onehot])
         return {"image": self._image(rgb), "goal": onehot}
 
     def goal_at(self, position: np.ndarray) -> int | None:

@@ -6,8 +6,10 @@ message with the install command (the CLI prints it and exits with code 2).
 
 - ``ssoc/RiverRaid-v0``, ``ssoc/RiverRaidRAM-v0`` (the console's 128-byte RAM as the observation): extra
   ``atari`` (``pip install -e ".[atari]"``), see :mod:`ssoc.envs.riverraid`.
-- ``ssoc/Duckietown-v0``, ``ssoc/DuckietownArrows-v0``: the simulator pins an old numpy, so it lives in its own
-  virtualenv, ``make duckietown`` -> ``.venv-duckietown``; see :mod:`ssoc.envs.duckietown` and ``docs/envs.md``.
+- ``ssoc/Duckietown-v0``, ``ssoc/DuckietownArrows-v0`` (and ``ssoc/DuckietownState-v0``,
+  ``ssoc/DuckietownArrowsState-v0``: a lane-state vector, no rendering): the simulator pins an old numpy, so it
+  lives in its own virtualenv, ``make duckietown`` -> ``.venv-duckietown``; see :mod:`ssoc.envs.duckietown` and
+  ``docs/envs.md``.
 """
 
 from __future__ import annotations
@@ -36,8 +38,15 @@ EXTERNAL_IDS: dict[str, tuple[str, int]] = {
     "ssoc/RiverRaidRAM-v0": ("ssoc.envs.riverraid:RiverRaidEnv", 27_000),
     "ssoc/Duckietown-v0": ("ssoc.envs.duckietown:DuckietownEnv", 1500),
     "ssoc/DuckietownArrows-v0": ("ssoc.envs.duckietown:DuckietownArrowsEnv", 500),
+    # the same two with a lane-state vector instead of the camera image (no rendering)
+    "ssoc/DuckietownState-v0": ("ssoc.envs.duckietown:DuckietownEnv", 1500),
+    "ssoc/DuckietownArrowsState-v0": ("ssoc.envs.duckietown:DuckietownArrowsEnv", 500),
 }
-_KWARGS: dict[str, dict] = {"ssoc/RiverRaidRAM-v0": {"observation": "ram"}}
+_KWARGS: dict[str, dict] = {
+    "ssoc/RiverRaidRAM-v0": {"observation": "ram"},
+    "ssoc/DuckietownState-v0": {"observation": "state"},
+    "ssoc/DuckietownArrowsState-v0": {"observation": "state"},
+}
 
 for _id, (_entry, _steps) in EXTERNAL_IDS.items():
     if _id not in registry:
