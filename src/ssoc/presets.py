@@ -330,6 +330,28 @@ for _task, _env, _goal in (
 ):
     PRESETS[f"{_task}-rays"] = {**PRESETS[_task], **CORRIDOR_RAYS_OVERRIDES, "env": _env, **_goal}
 
+# The colour and arrow tasks with range finders on a new random maze of their kind every episode (campaign figures
+# navigation_4 and arrow_env), and their SAC arms.
+for _task in ("corridor-color-rays", "corridor-arrows-rays"):
+    _random = {**PRESETS[_task], "env_kwargs": {"layout": "random"}, "steps": 100_000}
+    PRESETS[f"{_task}-random"] = _random
+    PRESETS[f"{_task}-random-sac"] = {**_random, "algo": "sac"}
+
+# Duckietown on the lane-state vector (ssoc/Duckietown*State-v0, docs/envs.md): Tables IV / VI with an MLP on one
+# state and no frame stack (the image encoder's kernels and 1D layers do not apply). The campaign's cheap Duckietown.
+_DT_STATE: dict[str, Any] = {
+    **{k: v for k, v in _DUCKIETOWN.items() if k not in ("conv_kernels", "temporal_layers")},
+    "encoder": "mlp", "frame_stack": 0, "mlp_hidden": (256, 256), "eval_every": 10_000, "steps": 300_000,
+}  # fmt: skip
+PRESETS["duckietown-state"] = {**_DT_STATE, "env": "ssoc/DuckietownState-v0"}
+PRESETS["duckietown-state-no-plus-one"] = {**PRESETS["duckietown-state"], "inter_option_reward": False}
+PRESETS["duckietown-state-sac"] = {**PRESETS["duckietown-state"], "algo": "sac"}
+PRESETS["duckietown-arrows-state"] = {
+    **_DT_STATE, "env": "ssoc/DuckietownArrowsState-v0", "gamma_beta": 0.97, "t_min": 16,
+    "inter_option_reward": False, "her_goal_key": "tail:3",
+}  # fmt: skip
+PRESETS["duckietown-arrows-state-sac"] = {**PRESETS["duckietown-arrows-state"], "algo": "sac"}
+
 # River Raid on the console's RAM (ssoc/RiverRaidRAM-v0): Table III with an MLP on the 128 bytes instead of the
 # Nature CNN on 4 stacked screens; the same actions, crash reward and tail storage. The campaign's cheap River Raid.
 for _name in ("riverraid", "riverraid-3", "riverraid-sac", "riverraid-soc", "riverraid-3-soc"):
@@ -351,6 +373,8 @@ DEFAULT_PRESET_FOR_ENV = {
     "ssoc/RiverRaidRAM-v0": "riverraid-ram",
     "ssoc/Duckietown-v0": "duckietown",
     "ssoc/DuckietownArrows-v0": "duckietown-arrows",
+    "ssoc/DuckietownState-v0": "duckietown-state",
+    "ssoc/DuckietownArrowsState-v0": "duckietown-arrows-state",
     "Pendulum-v1": "pendulum",
     "CartPole-v1": "cartpole",
 }

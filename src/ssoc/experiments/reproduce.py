@@ -51,7 +51,16 @@ _HARD_BUDGET = (
     "SAC is below the maze's end at 20k steps (seed 0: 0.75 success), near it by 40k: the curves' areas can show "
     "learning speed"
 )
-_RAM_BUDGET = "discrete SAC on RAM still lengthens its episodes at 30k steps (seed 0), so no arm is at the time limit"
+_RAM_BUDGET = (
+    "discrete SAC on RAM showed no trend in 30k steps (seed 0: evaluations 90-258 steps, random play 130-250), so "
+    "30k decides nothing; 100k is a first guess that the first SAC seed checks (far below the 27k-step time limit)"
+)
+_DT_OBS = "Duckietown lane state (pose, speed, turn rate, curvature ahead; no rendering)"
+_UNCALIBRATED = "not calibrated yet: the first SAC seed at this budget says whether it is below its ceiling"
+_INSTRUCTION_BUDGET = (
+    "on this maze at 100k steps no final policy of 5 seeds per arm followed the instruction (results.md): both "
+    "arms are below the ceiling"
+)
 CAMPAIGN: list[Experiment] = [
     Experiment(
         "navigation_3",
@@ -123,6 +132,79 @@ CAMPAIGN: list[Experiment] = [
         label="river_raid_3",
         observation="River Raid RAM (128 bytes)",
         budget_reason=_RAM_BUDGET,
+    ),
+    Experiment(
+        "navigation_4",
+        "Fig. navigation_4",
+        "SSOC (3 options) learns the colour cues better than SAC",
+        (Arm("ssoc", "ssoc", "corridor-color-rays-random"), Arm("sac", "sac", "corridor-color-rays-random-sac")),
+        100_000,
+        metric="eval_length",
+        extra_metrics=("eval_success_rate",),
+        label="navigation_4",
+        observation="colour rays: 16 rays of 8 m with the cue colours, random colour mazes",
+        budget_reason=_UNCALIBRATED,
+    ),
+    Experiment(
+        "arrow_env",
+        "Fig. arrow_env",
+        "SSOC reaches the arrow-indicated goal (no inter-option reward) better than SAC",
+        (Arm("ssoc", "ssoc", "corridor-arrows-rays-random"), Arm("sac", "sac", "corridor-arrows-rays-random-sac")),
+        100_000,
+        metric="eval_return",
+        extra_metrics=("eval_success_rate",),
+        label="arrow_env",
+        observation="arrow rays: 16 rays of 8 m + the goal one-hot, random arrow mazes",
+        verdict_metric="eval_return",
+        budget_reason=_UNCALIBRATED,
+    ),
+    Experiment(
+        "goal_navigation_plot",
+        "Fig. goal_navigation_plot",
+        "SSOC (2 options, t_min 16) beats SAC + HER + prioritized replay on the instruction task",
+        (Arm("ssoc", "ssoc", "corridor-instruction-rays"), Arm("sac-her", "sac-her", "corridor-instruction-rays-her")),
+        100_000,
+        metric="eval_return",
+        extra_metrics=("eval_success_rate",),
+        label="goal_navigation_plot",
+        observation="instruction rays: 16 rays of 8 m + the instruction one-hot, the shipped maze (starts jittered)",
+        verdict_metric="eval_return",
+        budget_reason=_INSTRUCTION_BUDGET,
+    ),
+    Experiment(
+        "duckie_results",
+        "Fig. duckie_results",
+        "SSOC (2 options) stays on the road longer than SAC in Duckietown",
+        (Arm("ssoc", "ssoc", "duckietown-state"), Arm("sac", "sac", "duckietown-state-sac")),
+        100_000,
+        metric="eval_length",
+        label="duckie_results",
+        observation=_DT_OBS,
+        budget_reason=_UNCALIBRATED,
+    ),
+    Experiment(
+        "Duckie_ablation",
+        "Fig. Duckie_ablation",
+        "Without the +1 inter-option reward SSOC does worse in Duckietown",
+        (Arm("ssoc", "ssoc", "duckietown-state"), Arm("ssoc-no-plus-one", "ssoc", "duckietown-state-no-plus-one")),
+        100_000,
+        metric="eval_length",
+        label="Duckie_ablation",
+        observation=_DT_OBS,
+        budget_reason=_UNCALIBRATED,
+    ),
+    Experiment(
+        "Duckie_Instr_Result",
+        "Fig. Duckie_Instr_Result",
+        "SSOC reaches the instructed goal among three in Duckietown",
+        (Arm("ssoc", "ssoc", "duckietown-arrows-state"), Arm("sac", "sac", "duckietown-arrows-state-sac")),
+        100_000,
+        metric="eval_return",
+        extra_metrics=("eval_success_rate",),
+        label="Duckie_Instr_Result",
+        observation=_DT_OBS + " + the goal one-hot",
+        verdict_metric="eval_return",
+        budget_reason=_UNCALIBRATED,
     ),
 ]
 
