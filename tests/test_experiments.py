@@ -125,7 +125,8 @@ def test_every_paper_experiment_is_defined():
 
 def test_campaign_figures_are_named_by_the_papers_labels():
     """The campaign (docs/campaign.md): each experiment with a label is named by one of the paper's 11 figure
-    labels, and every label has one, on a cheap observation, with a stated budget reason and a verdict measure the runs log."""
+    labels, and every label has one, on a cheap observation, with a stated budget reason and a verdict measure the
+    runs log."""
     from ssoc.experiments.plot import EVAL_METRICS
 
     campaign = {name: e for name, e in EXPERIMENTS.items() if e.label is not None}

@@ -14,10 +14,11 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ssoc.agents import ALGOS
 from ssoc.agents.sac import SACConfig
 from ssoc.errors import UserError
 from ssoc.nets import EncoderConfig
+
+ALGOS = ("sac", "sac-discrete", "ssoc", "soc", "sac-her")  # the algorithms ssoc.agents.make_agent builds
 
 
 class ConfigError(UserError):

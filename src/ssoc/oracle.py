@@ -27,7 +27,7 @@ Two uses (docs/design.md, "Termination oracle"):
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -35,8 +35,13 @@ import numpy as np
 from ssoc.config import RunConfig
 from ssoc.errors import UserError
 
-if TYPE_CHECKING:
-    from ssoc.agents.ssoc import SSOCAgent
+
+class OptionExecutor(Protocol):
+    """What the oracle needs of an agent: Algorithm 2 over options 1..n (``ssoc.agents.ssoc.SSOCAgent.execute``)."""
+
+    def execute(
+        self, obs: Any, n: int | None = None, deterministic: bool = True, env: gym.Env | None = None, **kw: Any
+    ) -> tuple[Any, int, bool]: ...
 
 
 class OracleError(UserError):
@@ -155,7 +160,9 @@ class TerminationOracle:
             return self.horizon
         return min(self.horizon, int(math.floor(math.log(threshold) / math.log(self.gamma_beta))) + 1)
 
-    def value(self, agent: SSOCAgent, source: gym.Env, n: int, action: Any, *, threshold: float | None = None) -> float:
+    def value(
+        self, agent: OptionExecutor, source: gym.Env, n: int, action: Any, *, threshold: float | None = None
+    ) -> float:
         """oracle_{1..n}(s, a) for the state s that ``source`` is in now, options 1..n of ``agent``.
 
         ``threshold``: the caller only needs [value > threshold] (oracle selection); with deterministic actions

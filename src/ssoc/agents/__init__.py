@@ -12,7 +12,7 @@ if TYPE_CHECKING:
     from ssoc.agents.base import Agent
     from ssoc.config import RunConfig
 
-ALGOS = ("sac", "sac-discrete", "ssoc", "soc", "sac-her")
+__all__ = ["make_agent"]
 
 
 def make_agent(cfg: RunConfig, observation_space: gym.Space, action_space: gym.Space) -> Agent:
@@ -50,4 +50,6 @@ def make_agent(cfg: RunConfig, observation_space: gym.Space, action_space: gym.S
         from ssoc.agents.her import HERAgent
 
         return HERAgent(observation_space, action_space, cfg)
+    from ssoc.config import ALGOS  # the names; config.py's rule refuses any other before this point
+
     raise UserError(f"unknown algorithm {cfg.algo!r}; known: {', '.join(ALGOS)}")
