@@ -824,40 +824,26 @@ def load_agent(
     run_dir = Path(run_dir)
     if checkpoint not in ("last", "best"):
         raise UserError(f"checkpoint {checkpoint!r}: choose last or best")
-    if run_dir.is_file():
-        return _load_export(run_dir, device, eval_deterministic)
-    cfg = load_run_config(run_dir)
-    if device:
-        cfg.device = device
-    if eval_deterministic is not None:
-        cfg.eval_deterministic = eval_deterministic
-    setup_torch(cfg)
-    path = run_dir / ("checkpoint.pt" if checkpoint == "last" else BEST_CHECKPOINT)
-    if checkpoint == "best" and not path.is_file():
-        why = (
-            "none is kept now (a resume removes one made in the steps it discards, until an evaluation beats the "
-            "best its checkpoint recorded)"
-            if cfg.save_best
-            else "it is kept only by runs trained with --set save_best=true"
-        )
-        raise CheckpointError(f"{run_dir} has no {BEST_CHECKPOINT}: {why}")
-    ck = load_checkpoint(path, cfg.device)
-    if ck.get("algo") != cfg.algo:
-        raise CheckpointError(f"{path} is for algo {ck.get('algo')!r}, its config.json says {cfg.algo!r}")
-    env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
-    agent = make_agent(cfg, env.observation_space, env.action_space)
-    try:
-        agent.load_state_dict(ck["agent"])
-    except (KeyError, RuntimeError, ValueError) as e:
-        raise CheckpointError(f"checkpoint in {run_dir} does not match its config.json: {mismatch_summary(e)}") from e
-    return cfg, agent, env
-
-
-def _load_export(path: Path, device: str | None, eval_deterministic: bool | None) -> tuple[RunConfig, Agent, gym.Env]:
-    ck = load_checkpoint(path, device or "cpu")
-    if ck.get("format") != EXPORT_FORMAT:
-        raise CheckpointError(f"{path} is not an ssoc weights export (ssoc export RUN_DIR writes one)")
-    cfg = config_from_stored(ck, path)
+    if run_dir.is_file():  # a weights export: its config travels inside it
+        ck = load_checkpoint(run_dir, device or "cpu")
+        if ck.get("format") != EXPORT_FORMAT:
+            raise CheckpointError(f"{run_dir} is not an ssoc weights export (ssoc export RUN_DIR writes one)")
+        cfg, mismatch = config_from_stored(ck, run_dir), f"{run_dir} does not match its own config"
+    else:
+        cfg = load_run_config(run_dir)
+        path = run_dir / ("checkpoint.pt" if checkpoint == "last" else BEST_CHECKPOINT)
+        if checkpoint == "best" and not path.is_file():
+            why = (
+                "none is kept now (a resume removes one made in the steps it discards, until an evaluation beats the "
+                "best its checkpoint recorded)"
+                if cfg.save_best
+                else "it is kept only by runs trained with --set save_best=true"
+            )
+            raise CheckpointError(f"{run_dir} has no {BEST_CHECKPOINT}: {why}")
+        ck = load_checkpoint(path, device or cfg.device)
+        if ck.get("algo") != cfg.algo:
+            raise CheckpointError(f"{path} is for algo {ck.get('algo')!r}, its config.json says {cfg.algo!r}")
+        mismatch = f"checkpoint in {run_dir} does not match its config.json"
     if device:
         cfg.device = device
     if eval_deterministic is not None:
@@ -868,5 +854,5 @@ def _load_export(path: Path, device: str | None, eval_deterministic: bool | None
     try:
         agent.load_state_dict(ck["agent"])
     except (KeyError, RuntimeError, ValueError) as e:
-        raise CheckpointError(f"{path} does not match its own config: {mismatch_summary(e)}") from e
+        raise CheckpointError(f"{mismatch}: {mismatch_summary(e)}") from e
     return cfg, agent, env
