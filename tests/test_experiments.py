@@ -134,6 +134,8 @@ def test_campaign_figures_are_named_by_the_papers_labels():
     for e in campaign.values():
         assert e.observation != "pixels" and e.budget_reason and e.verdict_metric in EVAL_METRICS
         assert e.subject.startswith("ssoc") and e.comparators
+        labels = [a.label for a in e.arms]
+        assert set(e.variants) <= set(labels[1:]) and not set(e.variants) & set(e.comparators)
 
 
 def test_ray_backend_round_trip(tmp_path):

@@ -30,6 +30,9 @@ class Experiment:
     observation: str = "pixels"
     verdict_metric: str = "eval_length"
     budget_reason: str = ""
+    # other SSOC arms (our recipes beyond the paper): judged against the comparators beside the subject, not
+    # comparators themselves (the claim is about SSOC against the baselines)
+    variants: tuple[str, ...] = ()
 
     @property
     def subject(self) -> str:
@@ -37,7 +40,7 @@ class Experiment:
 
     @property
     def comparators(self) -> list[str]:
-        return [a.label for a in self.arms[1:]]
+        return [a.label for a in self.arms[1:] if a.label not in self.variants]
 
 
 def _sac(preset: str, algo: str = "sac") -> Arm:
@@ -77,6 +80,7 @@ CAMPAIGN: list[Experiment] = [
         label="navigation_3",
         observation=_HARD,
         budget_reason=_HARD_BUDGET,
+        variants=("ssoc-anchored",),
     ),
     Experiment(
         "policy_4",
@@ -320,6 +324,15 @@ def write_verdict(exp: Experiment, campaign_out: Path, out: Path) -> dict:
     dirs = {a.label: campaign_arm_dir(campaign_out, a) for a in exp.arms}
     res = judge(dirs, exp.subject, exp.comparators, exp.verdict_metric, exp.steps, every)
     res.update(label=exp.label, claim=exp.claim, observation=exp.observation, budget_reason=exp.budget_reason)
+    if exp.variants:  # each recipe arm against the same comparators; and the reading with every other arm compared
+        res["variants"] = {}
+        for v in exp.variants:
+            vr = judge(dirs, v, exp.comparators, exp.verdict_metric, exp.steps, every)
+            res["variants"][v] = {k: vr[k] for k in ("verdict", "pairs", "pending") if k in vr}
+        others = [a.label for a in exp.arms[1:]]
+        res["verdict_against_every_other_arm"] = judge(dirs, exp.subject, others, exp.verdict_metric, exp.steps, every)[
+            "verdict"
+        ]
     write_json_atomic(Path(out) / "verdict.json", res)
     lines = [f"{exp.label}: {exp.claim}", "", f"observation: {exp.observation}; budget {exp.steps} steps "
              f"(env_steps_total): {exp.budget_reason}", "",
@@ -343,6 +356,17 @@ def write_verdict(exp: Experiment, campaign_out: Path, out: Path) -> dict:
         lines.append(f"- against {c}: {', '.join(parts)}{', at the ceiling' if pair['at_ceiling'] else ''}")
     for arm, why in res.get("pending", {}).items():
         lines.append(f"- {arm}: {why}")
+    for v, vr in res.get("variants", {}).items():
+        lines += ["", f"{v} (a recipe beyond the paper) against the same comparators: **{vr['verdict']}**"]
+        for c, pair in vr.get("pairs", {}).items():
+            parts = [f"{m} {pair[m]['status']} ({pair[m]['difference']:+.1f})" for m in ("final", "area")]
+            lines.append(f"- against {c}: {', '.join(parts)}")
+    if "verdict_against_every_other_arm" in res:
+        lines += [
+            "",
+            f"{exp.subject} against every other arm, {', '.join(exp.variants)} included (the rule as first "
+            f"committed, which counted the recipe arms as comparators): {res['verdict_against_every_other_arm']}",
+        ]
     (Path(out) / "verdict.md").write_text("\n".join(lines) + "\n")
     json.dumps(res)
     return res
