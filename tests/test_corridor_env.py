@@ -145,7 +145,8 @@ def test_positive_action_turns_right():
         dict(layout="no-such-layout"),
         dict(layout_seeds=[1, 2]),
         dict(layout="random", layout_kwargs={"width": 3}),
-        dict(vehicle={"speed": 3}),
+        dict(vehicle="fast"),  # a VehicleParams or a dict of its fields (JSON env_kwargs)
+        dict(vehicle={"speed": 3, "wings": 2}),
         dict(vehicle=VehicleParams(radius=1.5)),
     ],
 )

@@ -319,7 +319,7 @@ def test_instruction_rays_presets_train(tmp_path, preset, algo):
     trainer = Trainer(cfg, tmp_path / "run", progress=False)
     trainer.train()
     trainer.close()
-    assert trainer.step == 160 and (tmp_path / "run" / "checkpoint.pt").exists()
+    assert trainer.used_steps == 160 and (tmp_path / "run" / "checkpoint.pt").exists()  # rollouts count too
 
 
 @pytest.mark.parametrize("env_id", ["ssoc/CorridorInstructionRays-v0", "ssoc/CorridorArrowsRays-v0"])
