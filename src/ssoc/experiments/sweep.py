@@ -213,7 +213,11 @@ def final_metrics(run_dir: Path) -> dict[str, float]:
         return {}
     s = json.loads(path.read_text())
     ev = s.get("final_eval", {})
-    out = {"steps": float(s.get("steps", np.nan)), "wall_time": float(s.get("wall_time", np.nan))}
+    # env steps: env_steps_total (every env step but evaluation's) where the run counted it, else the loop's
+    out = {
+        "steps": float(s.get("env_steps_total", s.get("steps", np.nan))),
+        "wall_time": float(s.get("wall_time", np.nan)),
+    }
     for k in ("return_mean", "length_mean", "success_rate"):
         if k in ev:
             out[k] = float(ev[k])
