@@ -704,18 +704,21 @@ class Trainer:
         return summary
 
     @property
+    def side_steps(self) -> int:
+        """Env steps the agent took on envs of its own (SSOC's rollouts; 0 for the other agents)."""
+        return int(getattr(self.agent, "side_env_steps", 0))
+
+    @property
     def used_steps(self) -> int:
         """The steps the budget ``cfg.steps`` has used: env_steps_total (``budget_steps="all"``) or the loop's."""
-        if self.cfg.budget_steps == "all":
-            return self.step + int(getattr(self.agent, "side_env_steps", 0))
-        return self.step
+        return self.step + (self.side_steps if self.cfg.budget_steps == "all" else 0)
 
     def env_steps_total(self) -> dict[str, Any]:
         """``env_steps_total``: every env step of the run but evaluation's, i.e. the loop's ``steps`` plus the steps
         an agent takes on envs of its own (SSOC's rollouts: buffer D, held-out accuracy, anchors, refit checks).
         Equal-budget comparisons use it. A run resumed from a checkpoint older than that count also gets
         ``env_steps_uncounted``, naming what the total misses."""
-        side = int(getattr(self.agent, "side_env_steps", 0))
+        side = self.side_steps
         out: dict[str, Any] = {
             "env_steps_total": self.step + side,
             "env_steps_side": side,
