@@ -373,7 +373,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if args.dry_run:
         return 0
     dirs = [campaign_arm_dir(args.out, a) for a in exp.arms] if exp.label else [out]
-    rename = {d.name: a.label for d, a in zip(dirs, exp.arms, strict=False)} if exp.label else None
+    rename = {d.name: a.label for d, a in zip(dirs, exp.arms, strict=True)} if exp.label else None
     for metric in (exp.metric, *exp.extra_metrics):
         name = f"{exp.label}.png" if exp.label and metric == exp.metric else f"{metric}.png"
         plot_runs(dirs, metric, out / name, label_by="dir", title=f"{exp.name}: {exp.claim}", rename=rename)

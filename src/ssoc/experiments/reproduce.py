@@ -312,8 +312,6 @@ def campaign_arm_dir(out: Path, arm: Arm) -> Path:
 def write_verdict(exp: Experiment, campaign_out: Path, out: Path) -> dict:
     """Judge a campaign figure by the rule of :mod:`ssoc.experiments.verdict` and write ``OUT/verdict.json`` and
     ``OUT/verdict.md`` (the final-evaluation table: mean, std, per-seed successes, and the verdict)."""
-    import json
-
     import numpy as np
 
     from ssoc.checkpoint import write_json_atomic
@@ -368,7 +366,6 @@ def write_verdict(exp: Experiment, campaign_out: Path, out: Path) -> dict:
             f"committed, which counted the recipe arms as comparators): {res['verdict_against_every_other_arm']}",
         ]
     (Path(out) / "verdict.md").write_text("\n".join(lines) + "\n")
-    json.dumps(res)
     return res
 
 
