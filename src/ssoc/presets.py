@@ -31,7 +31,7 @@ _CORRIDOR: dict[str, Any] = {
 # tests/test_corridor_rays.py), the MLP encoder (an explicit "mlp"; "auto" picks it too for a flat float Box) with
 # mlp_hidden 256-256. The paper's stop rule only (alpha < alpha_min; no option step budget): on the shipped maze
 # option 1 drives it whole before alpha_min, and options 2-3 then never act, so they run to the step budget
-# (results.md, "Rays corridor").
+# (notebook, rays).
 _CORRIDOR_RAYS: dict[str, Any] = {
     **_CORRIDOR,
     "env": "ssoc/CorridorRays-v0",
@@ -45,7 +45,7 @@ _CORRIDOR_RAYS: dict[str, Any] = {
 # through 3 rays of 2.5 m, driven at 4 m/s, a new random maze every episode; evaluated every 2000 steps.
 _HARD_RAYS: dict[str, Any] = {"layout": "random", "n_rays": 3, "ray_range": 2.5, "vehicle": {"speed": 4.0}}
 _CORRIDOR_RAYS_HARD: dict[str, Any] = {**_CORRIDOR_RAYS, "env_kwargs": _HARD_RAYS, "eval_every": 2000, "steps": 40_000}
-# The composition test on rays (results.md): a new random maze every episode, and alpha_min 0.5 (not the paper's
+# The composition test on rays (notebook, rays): a new random maze every episode, and alpha_min 0.5 (not the paper's
 # 0.1) so that option 1 stops while it still fails at some turns, leaving work for options 2 and 3; option 1's
 # beta refit by BCE too (the paper skips that on the corridor; here it decided whether the options add up).
 _CORRIDOR_RAYS_RANDOM: dict[str, Any] = {
@@ -55,16 +55,16 @@ _CORRIDOR_RAYS_RANDOM: dict[str, Any] = {
     "refit_first_beta": True,
     "steps": 120_000,
 }
-# Beyond the paper (issue 15, results.md "Where the learned betas fail"): every nested beta, option 1's too, refit
+# Beyond the paper (issue 15, notebook, rays, "Where the learned betas fail"): every nested beta, option 1's too, refit
 # by BCE on a buffer D of 5000 rollout transitions instead of the paper's 1000. On the rays random mazes the options
 # then added up in 2 of the 4 seeds that can show it (3.6x, 5.6x), as without it; with --set bce_steps=2000 in 3.
 _COMPOSING: dict[str, Any] = {"refit_first_beta": True, "bce_rollout_transitions": 5000}
-# Beyond the paper (results.md "Which classifier costs the length"): the buffer D above with 2000 BCE steps, and the
-# earlier nested betas keep learning the states the later options bring (earlier_beta_td, refit_earlier_betas). On
-# the rays random mazes, run to completion, the options then added up in the 13 seeds that can show it (5 of them
-# fresh seeds, run after the rule for the last option's refit was fixed). Since the eleventh session with the paired
-# check of each earlier-betas refit on 10 held-out starts (refit_check_episodes): on pixels (seed 1) an unchecked
-# refit after option 2 undid what options 1..2 had learned.
+# Beyond the paper (notebook, rays, "Which classifier costs the length"): the buffer D above with 2000 BCE steps, and
+# the earlier nested betas keep learning the states the later options bring (earlier_beta_td, refit_earlier_betas). On
+# the rays random mazes, run to completion, the options then added up in the 13 seeds that can show it (5 of them fresh
+# seeds, run after the rule for the last option's refit was fixed). Since the eleventh session with the paired check of
+# each earlier-betas refit on 10 held-out starts (refit_check_episodes): on pixels (seed 1) an unchecked refit after
+# option 2 undid what options 1..2 had learned.
 _EARLIER_BETAS: dict[str, Any] = {
     **_COMPOSING,
     "bce_steps": 2000,
@@ -72,14 +72,14 @@ _EARLIER_BETAS: dict[str, Any] = {
     "refit_earlier_betas": True,
     "refit_check_episodes": 10,
 }
-# Beyond the paper (results.md, "Buffer-D anchor"): the earlier-betas recipe with earlier_beta_anchor 1: each TD step
-# of an earlier beta_{1..i} also fits its buffer D (rollouts of options 1..i alone). On pixel seed 2 TD alone starved
-# option 2 (beta_1 fell below the threshold on option 1's own crashes); with the anchor it did not. On the rays
+# Beyond the paper (notebook, pixels, "Buffer-D anchor"): the earlier-betas recipe with earlier_beta_anchor 1: each TD
+# step of an earlier beta_{1..i} also fits its buffer D (rollouts of options 1..i alone). On pixel seed 2 TD alone
+# starved option 2 (beta_1 fell below the threshold on option 1's own crashes); with the anchor it did not. On the rays
 # mazes it passed 12 of 14 seeds, but drove fewer mazes to the end than the recipe without it (8 seeds). Both corridor
-# versions use the paper's stop rule alone (alpha_min; no option step budget), an option with no update ended after
-# 200k steps of its phase. Since the sixteenth session each earlier beta's refit is checked on its own
-# (refit_check_scope per_level): on pixel seed 1 the refit of beta_{1..2} after option 3 lengthened the episodes
-# and beta_1's shortened them, and the check of both together undid both (results.md, sixteenth session).
+# versions use the paper's stop rule alone (alpha_min; no option step budget), an option with no update ended after 200k
+# steps of its phase. Since the sixteenth session each earlier beta's refit is checked on its own (refit_check_scope
+# per_level): on pixel seed 1 the refit of beta_{1..2} after option 3 lengthened the episodes and beta_1's shortened
+# them, and the check of both together undid both (notebook, pixels, sixteenth session).
 _ANCHORED: dict[str, Any] = {
     **_EARLIER_BETAS,
     "earlier_beta_anchor": 1.0,
@@ -106,8 +106,8 @@ _RIVERRAID: dict[str, Any] = {
     # The paper's target entropy, H_bar = -dim(A) (Sec. III, after the alpha loss), is below any policy's entropy,
     # so alpha falls monotonically and every option reaches alpha_min: for a discrete policy (entropy >= 0) any
     # negative target does that; we take -1 (the action is one number). Not discrete SAC's usual
-    # 0.98 * log|A|, nor the 0.2 * log|A| used before (results.md: with it alpha settled near 0.1, above
-    # alpha_min, and SSOC's option 1 never ended).
+    # 0.98 * log|A|, nor the 0.2 * log|A| used before (notebook, early comparisons: with it alpha settled near 0.1,
+    # above alpha_min, and SSOC's option 1 never ended).
     "target_entropy": -1.0,
 }
 # Table IV - Gym-Duckietown (ssoc/Duckietown-v0): buffer 10^3, K 4, the paper's encoder with a 2x2 third 2D conv
