@@ -148,3 +148,13 @@ def test_with_start_jitter_copies_the_config_and_refuses_bad_input():
     assert check_start_jitter(45) == 45.0
     with pytest.raises(UserError, match="--start-jitter needs a corridor-family env; the run uses Pendulum-v1"):
         with_start_jitter(RunConfig(env="Pendulum-v1", algo="sac"), 3)
+
+
+def test_importing_the_config_imports_no_torch():
+    """The wire format and its typed views (ssoc.specs) load without torch or any agent (issue 39)."""
+    import subprocess
+    import sys
+
+    code = "import ssoc.config, sys; print([m for m in sys.modules if m == 'torch' or m.startswith('ssoc.agents')])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "[]"

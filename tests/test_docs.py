@@ -34,7 +34,7 @@ def test_slugs_follow_githubs_rule():
 
 
 def test_relative_links_and_anchors_resolve():
-    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]  # notebook/ and evidence/ too
     broken = []
     for page in pages:
         for target in LINK.findall(page.read_text()):

@@ -14,9 +14,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ssoc.agents.sac import SACConfig
 from ssoc.errors import UserError
-from ssoc.nets import EncoderConfig
+from ssoc.specs import EncoderConfig, SACConfig
 
 ALGOS = ("sac", "sac-discrete", "ssoc", "soc", "sac-her")  # the algorithms ssoc.agents.make_agent builds
 

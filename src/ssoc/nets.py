@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -31,6 +31,7 @@ from torch import nn
 from torch.optim.optimizer import register_optimizer_step_post_hook
 
 from ssoc.errors import UserError
+from ssoc.specs import EncoderConfig
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 IMAGE_KEY = "image"
@@ -130,24 +131,6 @@ def _host_frames(frames: torch.Tensor) -> np.ndarray | None:
         return frames[0].numpy()
     host = getattr(frames, "_ssoc_host", None)
     return None if host is None else host.reshape(frames.shape[1:])
-
-
-@dataclass
-class EncoderConfig:
-    """Sizes of the observation encoder. Defaults are the corridor settings (36x64 frames, K=10)."""
-
-    kind: str = "auto"  # auto | image | nature | mlp
-    conv_channels: Sequence[int] = (32, 64, 64)
-    conv_kernels: Sequence[int] = (5, 3, 3)  # Duckietown: third kernel 2
-    conv_strides: Sequence[int] = (2, 2, 1)
-    frame_features: int = 64
-    temporal_layers: int = 6  # Duckietown: seven
-    temporal_channels: int = 64
-    temporal_kernel: int = 3
-    state_dim: int = 256
-    mlp_hidden: Sequence[int] = (256, 256)
-    extra_embed: int = 32
-    extras: dict[str, int] = field(default_factory=dict)  # filled from the observation space
 
 
 def _mlp(in_dim: int, hidden: Sequence[int], out_dim: int | None = None) -> nn.Sequential:

@@ -22,7 +22,6 @@ from __future__ import annotations
 import copy
 import json
 import math
-from dataclasses import dataclass, field
 
 import gymnasium as gym
 import numpy as np
@@ -32,7 +31,6 @@ from torch import nn
 from ssoc.nets import (
     CategoricalPolicy,
     DiscreteQHead,
-    EncoderConfig,
     GaussianPolicy,
     ObservationEncoder,
     QHead,
@@ -42,22 +40,7 @@ from ssoc.nets import (
     obs_to_tensors,
 )
 from ssoc.replay import Batch, ReplayBuffer
-
-
-@dataclass
-class SACConfig:
-    gamma: float = 0.99
-    tau: float = 0.005
-    lr: float = 3e-4
-    batch_size: int = 16
-    init_alpha: float = 1.0
-    autotune_alpha: bool = True
-    target_entropy: float | None = None  # None: -dim(A) (continuous), scale * log|A| (discrete)
-    target_entropy_scale: float = 0.98  # discrete only (Christodoulou 2019 uses 0.98)
-    hidden: tuple[int, ...] = (256,)
-    action_embed: int = 64
-    shared_encoder: bool = True
-    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+from ssoc.specs import SACConfig
 
 
 def make_adam(params, lr: float) -> torch.optim.Adam:  # noqa: ANN001 - an iterable of parameters
