@@ -331,9 +331,9 @@ for _task, _env, _goal in (
     PRESETS[f"{_task}-rays"] = {**PRESETS[_task], **CORRIDOR_RAYS_OVERRIDES, "env": _env, **_goal}
 
 # The colour and arrow tasks with range finders on a new random maze of their kind every episode (campaign figures
-# navigation_4 and arrow_env), and their SAC arms.
+# navigation_4 and arrow_env), and their SAC arms; the budget and evaluation grid as calibrated (docs/campaign.md).
 for _task in ("corridor-color-rays", "corridor-arrows-rays"):
-    _random = {**PRESETS[_task], "env_kwargs": {"layout": "random"}, "steps": 100_000}
+    _random = {**PRESETS[_task], "env_kwargs": {"layout": "random"}, "steps": 30_000, "eval_every": 2000}
     PRESETS[f"{_task}-random"] = _random
     PRESETS[f"{_task}-random-sac"] = {**_random, "algo": "sac"}
 
@@ -341,8 +341,12 @@ for _task in ("corridor-color-rays", "corridor-arrows-rays"):
 # state and no frame stack (the image encoder's kernels and 1D layers do not apply). The campaign's cheap Duckietown.
 _DT_STATE: dict[str, Any] = {
     **{k: v for k, v in _DUCKIETOWN.items() if k not in ("conv_kernels", "temporal_layers")},
-    "encoder": "mlp", "frame_stack": 0, "mlp_hidden": (256, 256), "eval_every": 10_000, "steps": 300_000,
-}  # fmt: skip
+    "encoder": "mlp",
+    "frame_stack": 0,
+    "mlp_hidden": (256, 256),
+    "eval_every": 5000,
+    "steps": 40_000,
+}  # fmt: skip  (the budget and evaluation grid as calibrated: docs/campaign.md)
 PRESETS["duckietown-state"] = {**_DT_STATE, "env": "ssoc/DuckietownState-v0"}
 PRESETS["duckietown-state-no-plus-one"] = {**PRESETS["duckietown-state"], "inter_option_reward": False}
 PRESETS["duckietown-state-sac"] = {**PRESETS["duckietown-state"], "algo": "sac"}

@@ -60,6 +60,14 @@ _RAM_BUDGET = (
 )
 _DT_OBS = "Duckietown lane state (pose, speed, turn rate, curvature ahead; no rendering)"
 _UNCALIBRATED = "not calibrated yet: the first SAC seed at this budget says whether it is below its ceiling"
+_COLOUR_BUDGET = (
+    "SAC seed 0 (calibration, 30k steps, 20 random colour mazes every 2k): success 0.05-0.45 from 4k to 30k with no "
+    "trend, so the arms are below the ceiling at 30k"
+)
+_DT_BUDGET = (
+    "SAC seed 0 (calibration, 50k steps): evaluations at random steering's ~67 steps to 20k, then 249-273 at 26k-30k, "
+    "1278 at 35k and 41k, 299 at 46k (the limit is 1500): learning starts after 20k and is below the ceiling at 40k"
+)
 _INSTRUCTION_BUDGET = (
     "on this maze at 100k steps no final policy of 5 seeds per arm followed the instruction (results.md): both "
     "arms are below the ceiling"
@@ -141,13 +149,16 @@ CAMPAIGN: list[Experiment] = [
         "navigation_4",
         "Fig. navigation_4",
         "SSOC (3 options) learns the colour cues better than SAC",
-        (Arm("ssoc", "ssoc", "corridor-color-rays-random"), Arm("sac", "sac", "corridor-color-rays-random-sac")),
-        100_000,
+        (
+            Arm("ssoc", "ssoc", "corridor-color-rays-random"),
+            Arm("sac", "sac", "corridor-color-rays-random-sac"),
+        ),
+        30_000,
         metric="eval_length",
         extra_metrics=("eval_success_rate",),
         label="navigation_4",
         observation="colour rays: 16 rays of 8 m with the cue colours, random colour mazes",
-        budget_reason=_UNCALIBRATED,
+        budget_reason=_COLOUR_BUDGET,
     ),
     Experiment(
         "arrow_env",
@@ -180,22 +191,25 @@ CAMPAIGN: list[Experiment] = [
         "Fig. duckie_results",
         "SSOC (2 options) stays on the road longer than SAC in Duckietown",
         (Arm("ssoc", "ssoc", "duckietown-state"), Arm("sac", "sac", "duckietown-state-sac")),
-        100_000,
+        40_000,
         metric="eval_length",
         label="duckie_results",
         observation=_DT_OBS,
-        budget_reason=_UNCALIBRATED,
+        budget_reason=_DT_BUDGET,
     ),
     Experiment(
         "Duckie_ablation",
         "Fig. Duckie_ablation",
         "Without the +1 inter-option reward SSOC does worse in Duckietown",
-        (Arm("ssoc", "ssoc", "duckietown-state"), Arm("ssoc-no-plus-one", "ssoc", "duckietown-state-no-plus-one")),
-        100_000,
+        (
+            Arm("ssoc", "ssoc", "duckietown-state"),
+            Arm("ssoc-no-plus-one", "ssoc", "duckietown-state-no-plus-one"),
+        ),
+        40_000,
         metric="eval_length",
         label="Duckie_ablation",
         observation=_DT_OBS,
-        budget_reason=_UNCALIBRATED,
+        budget_reason=_DT_BUDGET,
     ),
     Experiment(
         "Duckie_Instr_Result",
