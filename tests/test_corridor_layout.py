@@ -139,3 +139,13 @@ def test_shipped_generated_layouts_are_reproducible():
         seed, kind, a, b, length = m.groups()
         lay = generate_layout(int(seed), kind, size=(int(a), int(b)), length=None if length == "None" else int(length))
         assert lay.rows == load_layout(name).rows
+
+
+def test_arrow_seeds_whose_walks_often_get_stuck_still_get_a_layout():
+    """The arrows walk gets stuck in most tries; with 500 tries about one seed in a thousand had no layout, and a
+    random-maze run crashed at its reset (seen in the campaign's calibration). These seeds needed over 500."""
+    for seed in (886688143, 2022298569, 816060743):
+        with pytest.raises(LayoutError):
+            generate_layout(seed, "arrows", max_attempts=500)
+        lay = generate_layout(seed, "arrows")
+        assert lay.rows == generate_layout(seed, "arrows").rows  # deterministic as any other seed

@@ -170,7 +170,7 @@ def generate_layout(
     size: tuple[int, int] | None = None,
     length: int | None = None,
     cell_size: float = CELL_SIZE,
-    max_attempts: int = 500,
+    max_attempts: int = 20_000,
 ) -> Layout:
     """Generate a layout deterministically from ``seed``.
 
@@ -180,7 +180,8 @@ def generate_layout(
         size: macro grid size ``(rows, cols)``; the grid is ``(2*rows+1, 2*cols+1)`` cells.
         length: approximate length of the main corridor in macro cells (two grid cells each).
         cell_size: corridor width in metres.
-        max_attempts: random walks that get stuck are retried up to this many times.
+        max_attempts: random walks that get stuck are retried up to this many times (the arrows walk gets stuck
+            in ~99 % of tries; 500 left about one seed in a thousand without a layout).
     """
     if kind not in KINDS:
         raise LayoutError(f"unknown layout kind {kind!r}; expected one of {KINDS}")
