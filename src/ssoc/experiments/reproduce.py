@@ -64,6 +64,10 @@ _COLOUR_BUDGET = (
     "SAC seed 0 (calibration, 30k steps, 20 random colour mazes every 2k): success 0.05-0.45 from 4k to 30k with no "
     "trend, so the arms are below the ceiling at 30k"
 )
+_ARROW_BUDGET = (
+    "SAC seed 0 (calibration, 30k steps, 20 random arrow mazes every 2k): from 6k on it drives to the goals (~160 "
+    "steps) but reaches the arrow's goal in 0.15-0.35 of the episodes, below a coin's 0.5: below the ceiling at 30k"
+)
 _DT_BUDGET = (
     "SAC seed 0 (calibration, 50k steps): evaluations at random steering's ~67 steps to 20k, then 249-273 at 26k-30k, "
     "1278 at 35k and 41k, 299 at 46k (the limit is 1500): learning starts after 20k and is below the ceiling at 40k"
@@ -165,13 +169,13 @@ CAMPAIGN: list[Experiment] = [
         "Fig. arrow_env",
         "SSOC reaches the arrow-indicated goal (no inter-option reward) better than SAC",
         (Arm("ssoc", "ssoc", "corridor-arrows-rays-random"), Arm("sac", "sac", "corridor-arrows-rays-random-sac")),
-        100_000,
+        30_000,
         metric="eval_return",
         extra_metrics=("eval_success_rate",),
         label="arrow_env",
         observation="arrow rays: 16 rays of 8 m + the goal one-hot, random arrow mazes",
         verdict_metric="eval_return",
-        budget_reason=_UNCALIBRATED,
+        budget_reason=_ARROW_BUDGET,
     ),
     Experiment(
         "goal_navigation_plot",
