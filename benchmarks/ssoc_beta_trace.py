@@ -36,7 +36,7 @@ def trace(run: str, level: int, episodes: int, seed0: int) -> list[dict]:
             with torch.no_grad():  # beta_{1..level} at option level's action (Algorithm 2 asks it there)
                 o = agent._obs(obs)
                 a_level = opt.learner.act_tensor(o, det)
-                probs.append(float(torch.sigmoid(opt.beta(o, agent._unit(opt, a_level)))))
+                probs.append(float(torch.sigmoid(opt.beta(o, agent.beta_action(opt, a_level)))))
             obs, _, terminated, truncated, info = env.step(a)
             done = terminated or truncated
         out.append(

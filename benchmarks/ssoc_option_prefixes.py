@@ -64,6 +64,7 @@ from typing import Any
 
 import numpy as np
 
+from ssoc.agents.ssoc import OracleTermination
 from ssoc.config import heldout_env_kwargs, with_start_jitter
 from ssoc.errors import UserError, run_script
 from ssoc.nets import plain_paths
@@ -96,8 +97,7 @@ def _set_rule(agent: Any, cfg: Any, deterministic: bool, selection: str) -> Any:
     elif selection != "config":
         over.update(ssoc_selection=selection, ssoc_oracle="off")
     new = dataclasses.replace(cfg, **over)
-    agent.cfg = new
-    agent._oracle = None  # rebuilt for the new action rule when asked
+    agent.set_config(new)  # the oracle is rebuilt for the new action rule when asked
     return new
 
 
@@ -112,15 +112,7 @@ def _parse_levels(flag: str, text: str) -> list[int]:
 def oracle_at_levels(agent: Any, levels: set[int]) -> None:
     """Make ``agent`` ask the termination oracle instead of its classifier beta_{1..i} for the 1-based levels i
     in ``levels`` (the others stay learned); the oracle reads the env that evaluation binds."""
-    learned = agent._terminates
-
-    def terminates(obs_t: Any, i: int, action_env: Any) -> bool:
-        if i + 1 not in levels:
-            return learned(obs_t, i, action_env)
-        thr = agent.cfg.beta_threshold
-        return agent.oracle_value(i + 1, agent._to_env(action_env), threshold=thr) > thr
-
-    agent._terminates = terminates
+    agent.termination = OracleTermination(agent, levels)
 
 
 def prefix_rows(
@@ -151,7 +143,7 @@ def prefix_rows(
                 rows.append(row)
     finally:
         agent.options = options
-        agent.cfg = cfg
+        agent.set_config(cfg)
     return rows
 
 
@@ -172,8 +164,7 @@ def _oracle_session(agent: Any, cfg: Any, selection: str) -> Iterator[tuple[Any,
     finally:
         agent.options = options
         agent.bind_env(None)
-        agent.cfg = cfg
-        agent._oracle = None
+        agent.set_config(cfg)
         env.close()
         oracle.close()
 
@@ -204,7 +195,7 @@ def beta_quality(agent: Any, cfg: Any, n_states: int, selection: str, rollout_op
                         a_unit = a_t if agent.discrete else opt.learner.to_unit_action(a_t.float())
                         p = float(torch.sigmoid(opt.beta(obs_t, a_unit))[0])
                     probs[i].append(p)
-                    truth[i].append(oracle.value(agent, env, i + 1, agent._to_env(a_t)))
+                    truth[i].append(oracle.value(agent, env, i + 1, agent.to_env_action(a_t)))
                 action = agent.act(obs, explore=False)
                 obs, _, terminated, truncated, _ = env.step(action)
                 done = terminated or truncated
@@ -486,14 +477,14 @@ def measure(args: argparse.Namespace) -> None:
     for run in run_dirs(args.paths):
         cfg, agent, env = load_agent(run)
         env.close()
-        if args.threshold is not None:
-            cfg = dataclasses.replace(cfg, beta_threshold=args.threshold)
-            agent.cfg = cfg
-        if args.start_jitter is not None:
-            cfg = with_start_jitter(cfg, args.start_jitter)
-            agent.cfg = cfg
         if cfg.algo != "ssoc":
             raise UserError(f"{run} is not an SSOC run ({cfg.algo})")
+        if args.threshold is not None:
+            cfg = dataclasses.replace(cfg, beta_threshold=args.threshold)
+            agent.set_config(cfg)
+        if args.start_jitter is not None:
+            cfg = with_start_jitter(cfg, args.start_jitter)
+            agent.set_config(cfg)
         episodes = args.episodes or max(cfg.eval_episodes, 1)
         if args.options:
             if not 1 <= args.options <= agent.k:

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from conftest import tiny_config
-from ssoc.agents.ssoc import SSOCAgent
+from ssoc.agents.ssoc import LearnedTermination, OracleTermination, SSOCAgent
 from ssoc.envs.factory import make_env
 from ssoc.oracle import OracleError, TerminationOracle, gamma_horizon, restore, roc_auc, snapshot
 
@@ -21,14 +21,12 @@ def two_option_agent(**kw) -> SSOCAgent:
     agent._begin_option()
     for opt, a in zip(agent.options, (1.0, -1.0), strict=True):
         opt.learner.act_tensor = lambda o, deterministic=False, a=a: torch.full((1, 1), a)
-    real = agent._terminates
+    learned = agent.termination
 
-    def terminates(obs_t, i, action):
-        if agent.cfg.ssoc_oracle == "select":
-            return real(obs_t, i, action)
-        return float(next(iter(obs_t.values()))[0, 0]) > 0.5
+    def terminates(obs_t, i, action):  # the hand-made beta~_1 in place of the learned one
+        return torch.tensor([float(next(iter(obs_t.values()))[0, 0]) > 0.5])
 
-    agent._terminates = terminates
+    agent.termination = terminates if isinstance(learned, LearnedTermination) else learned
     return agent
 
 
@@ -186,3 +184,21 @@ def test_decision_horizon_decides_the_threshold_exactly():
         short = oracle.value(agent, env, 1, np.array([-1.0], np.float32), threshold=0.5)
         assert (full > 0.5) == (short > 0.5)
         assert short == full or short == 0.0
+
+
+def test_the_oracle_can_stand_in_at_chosen_levels_only():
+    """OracleTermination(levels): the termination oracle answers beta~_{1..i} for the named levels, the learned
+    classifier the others (the TerminationTest seam that oracle-per-level evaluations inject)."""
+    agent = two_option_agent(gamma_beta=0.5)
+    seen = []
+    agent.termination = OracleTermination(agent, levels={2})
+    agent.termination.learned = lambda obs_t, i, a: (seen.append(i), torch.tensor([True]))[1]
+    env = drift_at(0.1)
+    agent.bind_env(env)
+    obs = np.array([0.1, 1.0], np.float32)
+    agent.execute(obs, need_flag=True)
+    # level 1 asked the learned test (here: terminate), level 2 never did (the oracle answered it; its replay of
+    # options 1..2 selects with the same test, so level 1's learned answer is asked again inside it)
+    assert seen and set(seen) == {0}
+    with pytest.raises(ValueError, match="one state at a time"):
+        OracleTermination(agent)(agent._obs(np.stack([obs, obs])), 0, torch.zeros(2, 1))

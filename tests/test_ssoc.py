@@ -19,6 +19,7 @@ from ssoc.agents.ssoc import (
     segment_labels,
     termination_accuracy,
 )
+from ssoc.agents.ssoc.extensions import EarlierBetas
 from ssoc.checkpoint import load_checkpoint
 from ssoc.config import ConfigError, RunConfig, validate_config
 from ssoc.envs.factory import make_env
@@ -77,9 +78,9 @@ def hand_made_agent(n: int, pattern, **kw) -> SSOCAgent:
         x = float(next(iter(obs_t.values()))[0, 0])
         agent.asked.append(i)
         assert a.item() == pytest.approx(0.1 * (i + 1))  # beta_{1..i+1} is asked at option i+1's own action
-        return pattern(x, i)
+        return torch.tensor([pattern(x, i)])
 
-    agent._terminates = terminates
+    agent.termination = terminates  # the TerminationTest seam: a hand-made beta~
     return agent
 
 
@@ -292,25 +293,12 @@ def _option_columns(agent: SSOCAgent, xs: list[float], reward: float, end: str) 
     return out
 
 
-def test_verified_handover_pays_only_what_holds():
-    # new option acts where x > 0.5. 0.6: hand-over, the frozen option then keeps control 2 steps: +1, end.
-    # 0.7: hand-over, but control comes back at 0.8 after one frozen step: an ordinary step (reward -0.1, no end).
-    # 0.8: hand-over, then the episode fails under the frozen option within the window: a failure (-0.1, end).
+def test_every_handover_is_paid_at_once_on_beta_s_word():
+    # the paper's rule: the new option acts where x > 0.5, and each step from there into a state the frozen option
+    # takes is a hand-over, paid +1 and ended at once, whatever happens after it (the verified hand-over, which
+    # waited to see, was tried and dropped: docs/results.md, "Tried and dropped")
     xs = [0.6, 0.2, 0.1, 0.3, 0.7, 0.2, 0.8, 0.1, 0.05]
-    checked = _option_columns(scripted_agent(handover_check=2), xs, -0.1, "fail")
-    assert checked == {0.6: (1.0, 1.0), 0.7: (-0.1, 0.0), 0.8: (-0.1, 1.0)}
-    # handover_check=0 is the paper's rule: every hand-over is paid at once on beta~'s word
     assert _option_columns(scripted_agent(), xs, -0.1, "fail") == {0.6: (1.0, 1.0), 0.7: (1.0, 1.0), 0.8: (1.0, 1.0)}
-
-
-def test_verified_handover_at_the_time_limit_is_paid():
-    # cut off during the window, or right at the hand-over step: not a failure (as a truncated rollout)
-    assert _option_columns(scripted_agent(handover_check=5), [0.7, 0.2, 0.1], -0.1, "truncate") == {0.7: (1.0, 1.0)}
-    agent = scripted_agent(handover_check=5)
-    assert _option_columns(agent, [0.7, 0.2], -0.1, "truncate") == {0.7: (1.0, 1.0)}
-    assert agent._pending is None  # nothing is left waiting across episodes (checkpoints are taken between them)
-    no_plus_one = scripted_agent(handover_check=1, inter_option_reward=False)
-    assert _option_columns(no_plus_one, [0.7, 0.2, 0.1], -0.1, "truncate") == {0.7: (-0.1, 0.0)}
 
 
 def test_t_min_keeps_the_acting_option():
@@ -617,16 +605,19 @@ def _agent_with_frozen_options(n: int, **kw) -> SSOCAgent:
     return agent
 
 
-def test_batched_selection_matches_execute():
+@pytest.mark.parametrize("rule", ["bottom_up", "top_down"])
+def test_batched_selection_matches_execute(rule):
+    """One rule, written once (selection.select): the batched form (the earlier betas' TD targets) picks for every
+    row what execute picks for that state alone, under either selection rule."""
     torch.manual_seed(0)
-    agent = _agent_with_frozen_options(3)
+    agent = _agent_with_frozen_options(3, ssoc_selection=rule)
     rng = np.random.default_rng(0)
     states = [np.array([rng.uniform(-1, 1), rng.uniform(0, 1)], np.float32) for _ in range(64)]
     obs_t = agent._obs(np.stack(states))
     # a threshold at the median of beta_1 over these states, so that both branches of the rule occur
     a1 = agent.options[0].learner.act_tensor(obs_t, True)
-    p1 = torch.sigmoid(agent.options[0].beta(obs_t, agent._unit(agent.options[0], a1)))
-    agent.cfg = dataclasses.replace(agent.cfg, beta_threshold=float(p1.median()))
+    p1 = torch.sigmoid(agent.options[0].beta(obs_t, agent.beta_action(agent.options[0], a1)))
+    agent.set_config(dataclasses.replace(agent.cfg, beta_threshold=float(p1.median())))
     for n in (1, 2, 3):
         batched = agent.select_actions(obs_t, n)
         chosen = set()
@@ -663,7 +654,7 @@ def test_earlier_beta_td_step_against_hand_computation():
     expected = torch.nn.functional.binary_cross_entropy_with_logits(logits, y)
     before = [p.clone() for p in one.beta.parameters()]
     policy_before = [p.clone() for p in one.learner.parameters()]
-    loss = agent._earlier_beta_td(0, b)["beta_td_loss_1"]
+    loss = agent.ext.td_step(0, b)["beta_td_loss_1"]
     assert loss == pytest.approx(float(expected), rel=1e-5)
     # a_{t+1}: what option 1 alone takes at s_{t+1} by the run's action rule (the mean), as beta's input
     pi1 = one.learner.to_unit_action(one.learner.act_tensor(b["next_obs"], True).float())
@@ -686,7 +677,7 @@ def test_anchor_buffer_is_labelled_rollouts_of_the_earlier_options():
     agent = _agent_with_frozen_options(2, earlier_beta_td=True, earlier_beta_anchor=1.0, bce_rollout_transitions=40)
     assert agent.options[0].anchor is not None and agent.current.anchor is None
     state = copy.deepcopy(agent.rng.bit_generator.state)
-    buf, labels = agent._anchor_buffer(1)
+    buf, labels = agent.ext.anchor_buffer(1)
     agent.rng.bit_generator.state = state
     eps = agent.rollout(40, 1)
     assert len(buf) == len(labels) == sum(len(e["obs"]) for e in eps) >= 40
@@ -731,7 +722,7 @@ def test_earlier_beta_anchor_step_against_hand_computation():
     b = _batch(agent)
     ref_beta, ref_opt_state = copy.deepcopy(one.beta), copy.deepcopy(one.beta_opt.state_dict())
     state = copy.deepcopy(agent.rng.bit_generator.state)
-    out = agent._earlier_beta_td(0, b)
+    out = agent.ext.td_step(0, b)
     # by hand, on a copy: the same batch of D (same rng draw), the same target
     agent.rng.bit_generator.state = state
     idx = balanced_indices(one.anchor_labels, agent.cfg.batch_size, agent.rng, agent.cfg.beta_threshold)
@@ -758,19 +749,16 @@ def test_earlier_beta_anchor_step_against_hand_computation():
         assert torch.allclose(p, q, atol=1e-7)
 
 
-@pytest.mark.parametrize("states", ["all", "failures"])
-def test_earlier_beta_anchor_batch_reads_the_asked_states(states):
+def test_earlier_beta_anchor_batch_is_balanced():
     torch.manual_seed(0)
-    agent = _agent_with_frozen_options(
-        2, earlier_beta_td=True, earlier_beta_anchor=1.0, earlier_beta_anchor_states=states
-    )
+    agent = _agent_with_frozen_options(2, earlier_beta_td=True, earlier_beta_anchor=1.0)
     one, seen = agent.options[0], []
     get = one.anchor.get
     one.anchor.get = lambda idx: (seen.append(np.asarray(idx)), get(idx))[1]
-    agent._earlier_beta_td(0, _batch(agent))
+    agent.ext.td_step(0, _batch(agent))
     fails = one.anchor_labels[seen[0]] >= agent.cfg.beta_threshold
-    assert len(seen[0]) == agent.cfg.batch_size and fails.any()
-    assert fails.all() == (states == "failures")  # "all": balanced, half of the batch below the threshold
+    assert len(seen[0]) == agent.cfg.batch_size
+    assert fails.sum() == agent.cfg.batch_size // 2  # balanced, as the BCE refit: half of the batch fails
 
 
 def test_earlier_beta_anchor_keeps_the_failures_of_options_1_to_i():
@@ -782,7 +770,7 @@ def test_earlier_beta_anchor_keeps_the_failures_of_options_1_to_i():
         agent = _agent_with_frozen_options(
             2, earlier_beta_td=True, earlier_beta_anchor=1.0, lr=3e-3, bce_rollout_transitions=200
         )
-        agent.cfg = dataclasses.replace(agent.cfg, earlier_beta_anchor=anchor)  # the same D, read or not
+        agent.set_config(dataclasses.replace(agent.cfg, earlier_beta_anchor=anchor))  # the same D, read or not
         one = agent.options[0]
         fail = np.flatnonzero(one.anchor_labels >= 0.9)
         assert len(fail) > 0
@@ -796,7 +784,7 @@ def test_earlier_beta_anchor_keeps_the_failures_of_options_1_to_i():
                 "terminated": torch.ones(8),  # every episode ends here, none fails
                 "extras": {"r_beta": torch.zeros(8)},
             }
-            agent._earlier_beta_td(0, b)
+            agent.ext.td_step(0, b)
         d = one.anchor.get(fail)
         with torch.no_grad():
             p = torch.sigmoid(one.beta(agent._obs(d.obs), one.learner.to_unit_action(torch.as_tensor(d.action))))
@@ -881,10 +869,10 @@ def test_refit_earlier_betas_can_refit_one_level():
 
 def test_refit_earlier_betas_runs_when_an_option_ends():
     agent = _agent_with_frozen_options(2, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True)
-    agent.cfg = dataclasses.replace(agent.cfg, max_options=3)  # option 2 is not the last one
+    agent.set_config(dataclasses.replace(agent.cfg, max_options=3))  # option 2 is not the last one
     calls = []
-    original = agent.refit_earlier_betas
-    agent.refit_earlier_betas = lambda: (calls.append(agent.k), original())[1]
+    original = agent.ext.refit
+    agent.ext.refit = lambda: (calls.append(agent.k), original())[1]
     agent.stop_reason, agent.option_updates = "step_budget", 5  # trained a little: kept
     agent._finish_option()  # option 2 ends: beta_1 is refit, then beta_{1,2}
     assert calls == [2]
@@ -933,7 +921,7 @@ def test_an_option_that_never_updated_is_discarded(discard, tmp_path):
         _, i, _ = agent.execute(np.array([0.1, 0.5], np.float32), deterministic=True, need_flag=False)
         assert i in (0, 1)
         again = _agent_with_frozen_options(1, bce_rollout_transitions=40, discard_untrained_options=discard)
-        again.cfg = agent.cfg
+        again.set_config(agent.cfg)
         again.load_state_dict(agent.state_dict())
         assert again.k == 2 and again.finished and again.history == agent.history
     else:
@@ -966,10 +954,10 @@ def test_option_idle_steps_ends_an_option_that_updates_no_more():
     busy._check_finished()
     assert busy.stop_reason == "idle"
     again = _agent_with_frozen_options(1, option_idle_steps=100, option_max_steps=10_000)
-    again.cfg = busy.cfg
+    again.set_config(busy.cfg)
     again.load_state_dict(busy.state_dict())
     assert again.last_update_step == 4901
-    busy.cfg = dataclasses.replace(busy.cfg, bce_rollout_transitions=40, bce_steps=3)
+    busy.set_config(dataclasses.replace(busy.cfg, bce_rollout_transitions=40, bce_steps=3))
     busy._finish_option()
     assert busy.finished and busy.k == 3 and "discarded" not in busy.history[-1]
     assert busy.history[-1]["stop_reason"] == "idle" and busy.history[-1]["updates"] == 7
@@ -1007,12 +995,12 @@ def test_refit_check_undoes_a_refit_that_shortens_the_episodes(lengths, kept):
     agent = _agent_with_frozen_options(
         2, bce_rollout_transitions=40, bce_steps=3, refit_earlier_betas=True, refit_check_episodes=3
     )
-    agent.cfg = dataclasses.replace(agent.cfg, max_options=3)
+    agent.set_config(dataclasses.replace(agent.cfg, max_options=3))
     before = [p.clone() for p in agent.options[0].beta.parameters()]
     before_t = [p.clone() for p in agent.options[0].beta_target.parameters()]
     calls = iter(lengths)
     seen = []
-    agent._mean_length = lambda seeds: (seen.append(list(seeds)), next(calls))[1]
+    agent.ext.mean_length = lambda seeds: (seen.append(list(seeds)), next(calls))[1]
     out = agent.refit_earlier_betas()
     assert len(seen) == 2 and seen[0] == seen[1] and len(seen[0]) == 3  # paired: the same starts twice
     assert out["check"] == {"episodes": 3, "length_before": lengths[0], "length_after": lengths[1], "kept": kept}
@@ -1034,7 +1022,7 @@ def test_refit_check_per_level_keeps_the_level_that_lengthens():
     params = [[p.clone() for p in o.beta.parameters()] for o in agent.options]
     calls = iter([100.0, 60.0, 100.0, 120.0])  # level 1: 100 -> 60 (undo); level 2: 100 -> 120 (keep)
     seen = []
-    agent._mean_length = lambda seeds: (seen.append(list(seeds)), next(calls))[1]
+    agent.ext.mean_length = lambda seeds: (seen.append(list(seeds)), next(calls))[1]
     out = agent.refit_earlier_betas()
     assert set(out) == {"refit_beta_1", "check_1", "refit_beta_2", "check_2"}
     assert out["check_1"] == {"episodes": 2, "length_before": 100.0, "length_after": 60.0, "kept": False}
@@ -1049,7 +1037,7 @@ def test_refit_check_per_level_keeps_the_level_that_lengthens():
     together.current.freeze()
     params = [[p.clone() for p in o.beta.parameters()] for o in together.options]
     calls = iter([100.0, 60.0])
-    together._mean_length = lambda seeds: next(calls)
+    together.ext.mean_length = lambda seeds: next(calls)
     assert together.refit_earlier_betas()["check"]["kept"] is False
     assert all(torch.equal(p, q) for o, ps in zip(together.options, params, strict=True)
                for p, q in zip(ps, o.beta.parameters(), strict=True))  # fmt: skip
@@ -1062,8 +1050,9 @@ def test_rollout_from_given_seeds_is_one_episode_each_and_repeatable():
     assert len(a) == 3
     assert [len(e["obs"]) for e in a] == [len(e["obs"]) for e in b]
     assert all(np.array_equal(x, y) for e, f in zip(a, b, strict=True) for x, y in zip(e["obs"], f["obs"], strict=True))
-    assert agent._mean_length([3, 4, 5]) == pytest.approx(np.mean([len(e["obs"]) for e in a]))
-    assert agent._mean_length([]) != agent._mean_length([])  # nan: no episodes, no length
+    check = EarlierBetas(agent)  # the refit check's measure (an extension beyond the paper)
+    assert check.mean_length([3, 4, 5]) == pytest.approx(np.mean([len(e["obs"]) for e in a]))
+    assert check.mean_length([]) != check.mean_length([])  # nan: no episodes, no length
 
 
 @pytest.mark.parametrize("budget, steps", [("all", 400), ("loop", 250)])

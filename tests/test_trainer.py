@@ -228,6 +228,29 @@ def test_a_config_json_with_a_retired_field_loads_without_it(tmp_path, capsys):
         apply_overrides(cfg, {"goal_terminations": True})
 
 
+@pytest.mark.parametrize(
+    "field, kept, other", [("handover_check", 0, 14), ("earlier_beta_anchor_states", "all", "failures")]
+)
+def test_a_dropped_variant_loads_at_the_papers_value_and_is_refused_at_any_other(tmp_path, field, kept, other):
+    """Tried and dropped variants are gone from the config: a config.json that holds the value under which the agent
+    did what it does today loads without the field; any other value is refused in one line that names the last
+    commit that ran it, since today's agent would resume it as something else."""
+    from ssoc.errors import UserError
+    from ssoc.trainer import load_run_config
+
+    run(tmp_path, "run", algo="ssoc", steps=60)
+    path = tmp_path / "run" / "config.json"
+    info = json.loads(path.read_text())
+    for value, ok in ((kept, True), (other, False)):
+        info["config"][field] = value
+        path.write_text(json.dumps(info))
+        if ok:
+            assert not hasattr(load_run_config(tmp_path / "run"), field)
+        else:
+            with pytest.raises(UserError, match=f"{field}={other!r}: .*0343d15"):
+                load_run_config(tmp_path / "run")
+
+
 def test_resume_counts_the_eval_schedule_from_the_final_eval(tmp_path):
     cfg = tiny_config(eval_every=120)
     t = Trainer(cfg, tmp_path / "run", progress=False)

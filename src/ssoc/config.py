@@ -75,10 +75,6 @@ class RunConfig:
     option_max_steps: int = 200_000  # stop an option at this step budget even if alpha >= alpha_min
     inter_option_reward: bool = True  # the +1 of eq. (plus_one_reward); False = the paper's ablation
     handover_terminal: bool = True  # the +1 hand-over ends the new option's return (no bootstrap)
-    # Verified hand-over: the +1 is paid only if the frozen options then keep control for this many steps without
-    # failing (0: paid at once on beta~'s word, the paper). Otherwise the new option's hand-over transition is
-    # stored as what it turned out to be: a failure (terminal) or, when control came back, an ordinary step.
-    handover_check: int = 0
     beta_td_on_all_steps: bool = True  # TD batches of beta_{1..k} from every transition, not only the new option's
     # a_{t+1} in beta's TD target where the new option acts at s_{t+1}: "policy" = drawn from pi_k at update time
     # (like a SAC critic target), "stored" = the action executed then (evaluates an older pi_k)
@@ -95,10 +91,6 @@ class RunConfig:
     # begins (their labels do not change while only option k learns), so that TD on the later options' states
     # cannot unlearn where options 1..i fail (0: no anchor)
     earlier_beta_anchor: float = 0.0
-    # Which states of buffer D that anchor reads: "all" (balanced batches, as the BCE refit) or "failures" (only
-    # those labelled >= beta_threshold: it keeps beta_{1..i} flagging where options 1..i fail, and leaves TD free to
-    # raise it elsewhere)
-    earlier_beta_anchor_states: Literal["all", "failures"] = "all"
     # When option k is done (the last one: only if it ended by alpha_min), refit every beta_{1..i}, i < k, by BCE on
     # its own rollouts plus the labels that the k options' rollouts still determine (SSOCAgent.refit_earlier_betas),
     # before beta_{1..k}'s refit
@@ -335,13 +327,11 @@ FIELD_RULES: dict[str, Rule] = {
     "option_max_steps": _only(_int(1), *_SSOC),
     "inter_option_reward": _only(_BOOL, *_SSOC),
     "handover_terminal": _only(_BOOL, *_SSOC),
-    "handover_check": _only(_int(0), *_SSOC),
     "beta_td_on_all_steps": _only(_BOOL, *_SSOC),
     "beta_td_next_action": _only(_literal("beta_td_next_action"), *_SSOC),
     "beta_encoder": _only(_literal("beta_encoder"), *_SSOC),
     "earlier_beta_td": _only(_BOOL, *_SSOC),
     "earlier_beta_anchor": _only(_float(0), *_SSOC),
-    "earlier_beta_anchor_states": _only(_choice("all", "failures"), *_SSOC),
     "refit_earlier_betas": _only(_BOOL, *_SSOC),
     "discard_untrained_options": _only(_BOOL, *_SSOC),
     "option_idle_steps": _only(_int(0), *_SSOC),
@@ -557,14 +547,25 @@ LEGACY_VALUES: dict[str, Any] = {
 SILENT_NEW_FIELDS: frozenset[str] = frozenset({"save_best", "best_metric"})
 
 
-# Fields removed since runs were made, with why: a config.json that holds one loads without it (load_run_config
-# drops it), as the agent does today what the field's every recorded value meant.
-RETIRED_FIELDS: dict[str, str] = {
+# Fields removed since runs were made: name -> (the value under which the agent today does what the field did,
+# why it went). A config.json holding that value loads without the field (load_run_config drops it); any other
+# value is refused with a one-line error naming the last commit that ran it, as today's agent cannot.
+RETIRED_FIELDS: dict[str, tuple[Any, str]] = {
     # Read by nothing: SSOC's r_beta has always been 1 only at a failure end (terminated without info["success"]),
     # so a wrong goal counts as a termination and the correct goal as a non-termination on every task, the goal
-    # rule of the paper's goal-based tasks (docs/design.md, "Failure, success and r_beta").
-    "goal_terminations": "r_beta counts failures only, on every task",
+    # rule of the paper's goal-based tasks (docs/design.md, "Failure, success and r_beta"). Every value meant that.
+    "goal_terminations": (None, "r_beta counts failures only, on every task"),
+    # Tried and dropped (docs/results.md, "Tried and dropped"): the verified hand-over did not help once buffer D
+    # was large; anchoring only buffer D's failure states did no better than the whole buffer.
+    "handover_check": (0, "the verified hand-over was dropped; ssoc up to commit 0343d15 runs it"),
+    "earlier_beta_anchor_states": ("all", "anchoring on failure states only was dropped; ssoc up to 0343d15 runs it"),
 }
+
+
+def retired_value_ok(name: str, value: Any) -> bool:
+    """Whether a stored value of the retired field ``name`` means what today's agent does (None: any value)."""
+    keep = RETIRED_FIELDS[name][0]
+    return keep is None or value == keep
 
 
 def field_names() -> list[str]:

@@ -75,6 +75,7 @@ from ssoc.config import (
     field_names,
     heldout_env_kwargs,
     resume_changes,
+    retired_value_ok,
     validate_config,
 )
 from ssoc.envs.factory import make_env
@@ -186,7 +187,11 @@ def config_from_stored(data: dict, path: Path, *, warn: bool = True) -> RunConfi
     """The RunConfig of a stored ``{"config": {...}}`` (config.json, a weights export), retired fields dropped and
     fields it predates filled in (:data:`ssoc.config.LEGACY_VALUES`, else today's defaults; ``warn``: say so)."""
     try:
-        stored = {k: v for k, v in dict(data["config"]).items() if k not in RETIRED_FIELDS}
+        raw = dict(data["config"])
+        for k in RETIRED_FIELDS.keys() & raw.keys():
+            if not retired_value_ok(k, raw[k]):
+                raise UserError(f"{path}: {k}={raw[k]!r}: {RETIRED_FIELDS[k][1]}")
+        stored = {k: v for k, v in raw.items() if k not in RETIRED_FIELDS}
         missing = sorted(set(field_names()) - set(stored))
         legacy = {k: LEGACY_VALUES[k] for k in missing if k in LEGACY_VALUES}
         cfg = RunConfig.from_dict({**stored, **legacy})
