@@ -67,9 +67,10 @@ import numpy as np
 from ssoc.agents.ssoc import OracleTermination
 from ssoc.config import heldout_env_kwargs, with_start_jitter
 from ssoc.errors import UserError, run_script
+from ssoc.experiments.prefixes import prefix_rows, set_rule
 from ssoc.nets import plain_paths
 from ssoc.oracle import TerminationOracle, roc_auc, snapshot
-from ssoc.trainer import evaluate, load_agent
+from ssoc.trainer import load_agent
 
 HELDOUT_SEED = 3_000_017  # held-out rollouts for the beta measurement: not the evaluation starts
 
@@ -89,18 +90,6 @@ def run_dirs(paths: list[Path]) -> list[Path]:
     return out
 
 
-def _set_rule(agent: Any, cfg: Any, deterministic: bool, selection: str) -> Any:
-    """A copy of ``cfg`` with the action rule and the selection rule, installed in the agent."""
-    over: dict[str, Any] = {"eval_deterministic": deterministic}
-    if selection == "oracle":
-        over.update(ssoc_oracle="select", ssoc_selection="bottom_up")
-    elif selection != "config":
-        over.update(ssoc_selection=selection, ssoc_oracle="off")
-    new = dataclasses.replace(cfg, **over)
-    agent.set_config(new)  # the oracle is rebuilt for the new action rule when asked
-    return new
-
-
 def _parse_levels(flag: str, text: str) -> list[int]:
     """1-based levels from a comma-separated list such as ``1,2``."""
     try:
@@ -112,39 +101,7 @@ def _parse_levels(flag: str, text: str) -> list[int]:
 def oracle_at_levels(agent: Any, levels: set[int]) -> None:
     """Make ``agent`` ask the termination oracle instead of its classifier beta_{1..i} for the 1-based levels i
     in ``levels`` (the others stay learned); the oracle reads the env that evaluation binds."""
-    agent.termination = OracleTermination(agent, levels)
-
-
-def prefix_rows(
-    agent: Any, cfg: Any, episodes: int, selection: str, rules: tuple[bool, ...] = (True, False)
-) -> list[dict[str, Any]]:
-    options = list(agent.options)
-    rows = []
-    try:
-        for deterministic in rules:
-            c = _set_rule(agent, cfg, deterministic, selection)
-            for j in range(1, len(options) + 1):
-                agent.options = options[:j]
-                res = evaluate(agent, c, episodes)
-                lens = [r["length"] for r in res["per_episode"]]
-                counts = np.zeros(len(options))
-                for r in res["per_episode"]:
-                    f = r.get("option_fraction", [])
-                    counts[: len(f)] += f
-                row = {
-                    "actions": "mean" if deterministic else "sampled",
-                    "options": j,
-                    "length_mean": float(np.mean(lens)),
-                    "length_std": float(np.std(lens)),
-                    "lengths": [int(v) for v in lens],
-                    "success_rate": res.get("success_rate"),
-                    "option_share": (counts / max(counts.sum(), 1)).round(3).tolist(),
-                }
-                rows.append(row)
-    finally:
-        agent.options = options
-        agent.set_config(cfg)
-    return rows
+    agent.use_termination(OracleTermination(agent, levels))
 
 
 @contextlib.contextmanager
@@ -154,7 +111,7 @@ def _oracle_session(agent: Any, cfg: Any, selection: str) -> Iterator[tuple[Any,
     from ssoc.envs.factory import make_env
 
     options = list(agent.options)
-    c = _set_rule(agent, cfg, cfg.eval_deterministic, selection)
+    c = set_rule(agent, cfg, cfg.eval_deterministic, selection)
     oracle = TerminationOracle.from_config(c)
     env = make_env(c.env, c.frame_stack, c.env_kwargs)
     try:

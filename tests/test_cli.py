@@ -64,6 +64,8 @@ def test_train_eval_roundtrip_and_bad_checkpoint(tmp_path, capsys):
     capsys.readouterr()
     assert main(["eval", str(out), "--option-figures"]) == 2
     assert "--option-figures needs an SSOC run" in capsys.readouterr().err
+    assert main(["eval", str(out), "--prefixes"]) == 2
+    assert "--prefixes needs an SSOC run" in capsys.readouterr().err
     assert main(["eval", str(out), "--start-jitter", "3"]) == 2
     assert "--start-jitter needs a corridor-family env" in capsys.readouterr().err
     assert main(["train", "--resume", str(out), "--steps", "80", "--no-progress"]) == 0
@@ -127,6 +129,14 @@ def test_demo_again_resumes_with_its_own_config(tmp_path, capsys):
              "--set", "threads=1", "--set", "option_max_steps=30", "--set", "bce_rollout_transitions=40",
              "--set", "bce_steps=5"]  # fmt: skip
     assert main(["demo", "--out", str(out), "--no-progress", *small]) == 0
+    # the demo ends with what each option adds: options 1..j for every j, then the oracle selecting
+    printed = capsys.readouterr().out
+    rows = json.loads((out / "prefixes.json").read_text())
+    k = len(json.loads((out / "options.json").read_text()))
+    assert [r["options"] for r in rows][:k] == list(range(1, k + 1)) and "what each option adds" in printed
+    assert all(f"1..{j}" in printed for j in range(2, k + 1))
+    if k > 1:  # the rays corridor has snapshots: the oracle's row closes the table
+        assert rows[-1]["selection"] == "oracle" and rows[-1]["options"] == k and "the oracle" in printed
     assert main(["demo", "--out", str(out), "--no-progress"]) == 0  # not the demo preset's full budget
     info = json.loads((out / "config.json").read_text())
     assert info["config"]["steps"] == 80 and "resumes" not in info  # finished: evaluated again, nothing trained

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from conftest import tiny_config
-from ssoc.agents.ssoc import LearnedTermination, OracleTermination, SSOCAgent
+from ssoc.agents.ssoc import OracleTermination, SSOCAgent
 from ssoc.envs.factory import make_env
 from ssoc.oracle import OracleError, TerminationOracle, gamma_horizon, restore, roc_auc, snapshot
 
@@ -21,12 +21,11 @@ def two_option_agent(**kw) -> SSOCAgent:
     agent._begin_option()
     for opt, a in zip(agent.options, (1.0, -1.0), strict=True):
         opt.learner.act_tensor = lambda o, deterministic=False, a=a: torch.full((1, 1), a)
-    learned = agent.termination
 
     def terminates(obs_t, i, action):  # the hand-made beta~_1 in place of the learned one
         return torch.tensor([float(next(iter(obs_t.values()))[0, 0]) > 0.5])
 
-    agent.termination = terminates if isinstance(learned, LearnedTermination) else learned
+    agent.use_termination(terminates)  # with ssoc_oracle="select" the oracle answers every level instead
     return agent
 
 
@@ -191,7 +190,7 @@ def test_the_oracle_can_stand_in_at_chosen_levels_only():
     classifier the others (the TerminationTest seam that oracle-per-level evaluations inject)."""
     agent = two_option_agent(gamma_beta=0.5)
     seen = []
-    agent.termination = OracleTermination(agent, levels={2})
+    agent.use_termination(OracleTermination(agent, levels={2}))
     agent.termination.learned = lambda obs_t, i, a: (seen.append(i), torch.tensor([True]))[1]
     env = drift_at(0.1)
     agent.bind_env(env)

@@ -80,7 +80,7 @@ def hand_made_agent(n: int, pattern, **kw) -> SSOCAgent:
         assert a.item() == pytest.approx(0.1 * (i + 1))  # beta_{1..i+1} is asked at option i+1's own action
         return torch.tensor([pattern(x, i)])
 
-    agent.termination = terminates  # the TerminationTest seam: a hand-made beta~
+    agent.use_termination(terminates)  # the TerminationTest seam: a hand-made beta~
     return agent
 
 

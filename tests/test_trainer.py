@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from conftest import tiny_config
+from ssoc.agents.base import AgentBase
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic
 from ssoc.cli import main as cli_main
 from ssoc.config import ConfigError, RunConfig
@@ -265,7 +266,7 @@ def test_resume_counts_the_eval_schedule_from_the_final_eval(tmp_path):
     assert [s for s in evals if 300 < s < 400] == []  # 300 + eval_every lies past the budget: no extra eval
 
 
-class _Straight:
+class _Straight(AgentBase):
     """Drives straight ahead: enough for evaluate's bookkeeping."""
 
     def begin_episode(self, training: bool) -> None:

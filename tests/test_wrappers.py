@@ -79,6 +79,23 @@ def test_framestack_space_and_reset_padding() -> None:
         np.testing.assert_array_equal(frame, first)
 
 
+def test_framestack_state_round_trip_continues_the_same_observations() -> None:
+    """get_state/set_state (the termination oracle's snapshots): a stack put back continues as the original."""
+    env = FrameStack(PatternEnv("rgb", length=20), k=3)
+    env.reset(seed=0)
+    for _ in range(4):
+        env.step(env.action_space.sample())
+    saved = env.get_state()
+    a = [env.step(0)[0] for _ in range(3)]
+    env.set_state(saved)
+    env.unwrapped.t -= 3  # the simulator's own state: PatternEnv's frames follow its step count
+    b = [env.step(0)[0] for _ in range(3)]
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    with pytest.raises(ValueError, match="frame stack of shape"):
+        FrameStack(PatternEnv("rgb"), k=2).set_state(saved)
+
+
 def test_framestack_matches_gymnasium_reset_padding() -> None:
     ours = FrameStack(PatternEnv("rgb", length=5), k=3)
     ref = FrameStackObservation(PatternEnv("rgb", length=5), 3, padding_type="reset")

@@ -90,6 +90,12 @@ def _add_eval(sub: argparse._SubParsersAction) -> None:
         help="SSOC runs: also write options.json, option_map.png (corridor family) and options.mp4 into RUN_DIR",
     )
     p.add_argument(
+        "--prefixes",
+        action="store_true",
+        help="SSOC runs: also evaluate options 1..j for every j (what each option adds) and, where the env has "
+        "snapshots, the options with the termination oracle selecting; prints the table, writes prefixes.json",
+    )
+    p.add_argument(
         "--start-jitter",
         type=float,
         default=None,
@@ -460,8 +466,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
         args.run_dir, args.device, eval_deterministic=deterministic, checkpoint=args.checkpoint
     )
     env.close()
-    if args.option_figures and cfg.algo != "ssoc":
-        raise UserError(f"--option-figures needs an SSOC run; {args.run_dir} holds {cfg.algo!r}")
+    for flag, wanted in (("--option-figures", args.option_figures), ("--prefixes", args.prefixes)):
+        if wanted and cfg.algo != "ssoc":
+            raise UserError(f"{flag} needs an SSOC run; {args.run_dir} holds {cfg.algo!r}")
     name = "eval-best" if args.checkpoint == "best" else "eval"
     if args.actions != "config":
         name += f"-{args.actions}"
@@ -485,7 +492,19 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
         written = write_option_figures(agent, cfg, args.run_dir)
         print("option figures: " + ", ".join(written.values()))
+    if args.prefixes:
+        _print_option_table(agent, cfg, args.episodes, where.parent / where.name.replace("eval", "prefixes", 1))
     return 0
+
+
+def _print_option_table(agent: object, cfg: object, episodes: int, path: Path) -> None:
+    """What each option adds (ssoc.experiments.prefixes): printed, and written to ``path``."""
+    from ssoc.checkpoint import write_json_atomic
+    from ssoc.experiments.prefixes import format_table, option_table
+
+    rows = option_table(agent, cfg, episodes)
+    write_json_atomic(path, rows)
+    print(f"what each option adds ({episodes} evaluation episodes each; {path}):\n{format_table(rows)}")
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -535,6 +554,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         f"demo run in {args.out}: eval return {res['return_mean']:.3f}, length {res['length_mean']:.1f}; "
         f"video {args.out / 'eval.mp4'}"
     )
+    if cfg.algo == "ssoc":
+        _print_option_table(agent, cfg, max(cfg.eval_episodes, 1), args.out / "prefixes.json")
     return 0
 
 

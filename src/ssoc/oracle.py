@@ -33,6 +33,7 @@ import gymnasium as gym
 import numpy as np
 
 from ssoc.config import RunConfig
+from ssoc.envs.wrappers import FrameStack
 from ssoc.errors import UserError
 
 
@@ -75,8 +76,8 @@ def snapshot(env: gym.Env) -> dict[str, Any]:
     for w in _wrappers(env):
         if isinstance(w, gym.wrappers.TimeLimit):
             snap["wrappers"].append(("time", w._elapsed_steps))
-        elif hasattr(w, "_ring") and hasattr(w, "_pos"):  # ssoc.envs.wrappers.FrameStack
-            snap["wrappers"].append(("stack", (w._ring.copy(), w._pos, w._empty)))
+        elif isinstance(w, FrameStack):
+            snap["wrappers"].append(("stack", w.get_state()))
         else:
             snap["wrappers"].append(None)
     return snap
@@ -97,9 +98,7 @@ def restore(env: gym.Env, snap: dict[str, Any]) -> None:
         if kind == "time":
             w._elapsed_steps = value
         else:
-            ring, pos, empty = value
-            w._ring[:] = ring
-            w._pos, w._empty = pos, empty
+            w.set_state(value)
 
 
 def time_left(env: gym.Env) -> int | None:

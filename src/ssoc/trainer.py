@@ -272,8 +272,7 @@ def evaluate(
     n_goals = int(getattr(env.unwrapped, "n_goals", 0) or 0)
     frames: list[np.ndarray] = []
     results = []
-    bind = getattr(agent, "bind_env", None)  # SSOC's termination oracle reads the env's state
-    prev_env = bind(env) if bind is not None else None
+    prev_env = agent.bind_env(env)  # SSOC's termination oracle reads the env's state
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed + seed_offset)
         for ep in range(episodes):
@@ -305,8 +304,7 @@ def evaluate(
             if options:
                 row["option_fraction"] = np.bincount(options).tolist()
             results.append(row)
-    if bind is not None:
-        bind(prev_env)
+    agent.bind_env(prev_env)
     if own_env:
         env.close()
     rets = np.array([r["return"] for r in results])
@@ -342,10 +340,8 @@ class Trainer:
         seed_everything(cfg.seed)
         self.env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
         self.agent = make_agent(cfg, self.env.observation_space, self.env.action_space)
-        if hasattr(self.agent, "bind_env"):
-            self.agent.bind_env(self.env)
-        if hasattr(self.agent, "defer_option_end"):  # SSOC: the trainer ends each option (_end_option)
-            self.agent.defer_option_end = True
+        self.agent.bind_env(self.env)
+        self.agent.defer_option_end = True  # SSOC: the trainer ends each option itself (_end_option)
         self.rng = np.random.default_rng(cfg.seed)
         self.step = self.episode = 0
         self.last_checkpoint = 0
@@ -401,7 +397,7 @@ class Trainer:
         ended before its final evaluation) or a branch from an earlier checkpoint still has work to do."""
         if self.used_steps < self.cfg.steps and not self.agent.finished:
             return False
-        if getattr(self.agent, "option_end_pending", False):  # an option{k}-end.pt branch: the end is still to run
+        if self.agent.option_end_pending:  # an option{k}-end.pt branch: the end is still to run
             return False
         try:
             summary = json.loads((self.run_dir / "summary.json").read_text())
@@ -452,9 +448,8 @@ class Trainer:
         if bad is not None:
             self._diverged(f"parameter {bad}", self.step)
         save_atomic(state, self.ckpt_path)
-        history = getattr(self.agent, "history", None)  # SSOC: why and when each option finished
-        if history:
-            write_json_atomic(self.run_dir / "options.json", history)
+        if self.agent.history:  # SSOC: why and when each option finished
+            write_json_atomic(self.run_dir / "options.json", self.agent.history)
         self.last_checkpoint = self.step
 
     def _load(self, ck: dict) -> None:
@@ -522,7 +517,7 @@ class Trainer:
                 return  # the checkpoint's record stands
         if header is not None:
             recorded = rec is not None and (rec["step"], rec["score"]) == (header["step"], header["score"])
-            rerun_end = getattr(self.agent, "option_end_pending", False) and header["step"] == self.step
+            rerun_end = self.agent.option_end_pending and header["step"] == self.step
             if header["step"] > self.step or (rerun_end and not recorded):
                 self.best_path.unlink(missing_ok=True)
                 (self.run_dir / "best.json").unlink(missing_ok=True)
@@ -614,7 +609,7 @@ class Trainer:
             prev_handler = signal.signal(signal.SIGTERM, on_sigterm)
         try:
             while self.used_steps < cfg.steps and not self.agent.finished:
-                if getattr(self.agent, "option_end_pending", False):  # the last episode ended the option
+                if self.agent.option_end_pending:  # the last episode ended the option
                     self._end_option()
                     if bar is not None:  # its rollouts count when the budget counts them
                         bar.update(self.used_steps - bar.n)
@@ -686,7 +681,7 @@ class Trainer:
                 signal.signal(signal.SIGTERM, prev_handler)
             if bar is not None:
                 bar.close()
-        if getattr(self.agent, "option_end_pending", False):  # the step budget ran out at the option's end
+        if self.agent.option_end_pending:  # the step budget ran out at the option's end
             self._end_option()
         self.wall_time = wall0 + time.perf_counter() - start
         if cfg.eval_episodes:
@@ -711,7 +706,7 @@ class Trainer:
     @property
     def side_steps(self) -> int:
         """Env steps the agent took on envs of its own (SSOC's rollouts; 0 for the other agents)."""
-        return int(getattr(self.agent, "side_env_steps", 0))
+        return int(self.agent.side_env_steps)
 
     @property
     def used_steps(self) -> int:
@@ -729,7 +724,7 @@ class Trainer:
             "env_steps_side": side,
             "budget_steps": self.cfg.budget_steps,
         }
-        if not getattr(self.agent, "side_env_steps_complete", True):
+        if not self.agent.side_env_steps_complete:
             out["env_steps_uncounted"] = "rollouts before the checkpoint this run resumed from (made before the count)"
         return out
 
@@ -772,9 +767,7 @@ class Trainer:
         self.env.close()
         if self._eval_env is not None:
             self._eval_env.close()
-        close_agent = getattr(self.agent, "close", None)  # SSOC keeps an env for its termination rollouts
-        if close_agent is not None:
-            close_agent()
+        self.agent.close()  # SSOC keeps envs for its termination rollouts
 
 
 EXPORT_FORMAT = "ssoc-weights-1"
@@ -812,9 +805,7 @@ def export_weights(run_dir: str | Path, out: str | Path | None = None, checkpoin
     out = run_dir / "agent.pt" if out is None else Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_atomic(state, out)
-    close = getattr(agent, "close", None)
-    if close is not None:
-        close()
+    agent.close()
     return out
 
 

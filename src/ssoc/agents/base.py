@@ -49,6 +49,47 @@ class Agent(Protocol):
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         """Every optimizer the agent holds (SSOC: every option's), by name; all made with ``lr``."""
 
+    # The optional part, with no-op defaults in AgentBase (only SSOC fills it in)
+    defer_option_end: bool
+    option_end_pending: bool
+    history: list[dict] | None
+    side_env_steps: int
+    side_env_steps_complete: bool
+
+    def bind_env(self, env: Any) -> Any: ...
+
+    def end_option(self) -> dict[str, float]: ...
+
+    def close(self) -> None: ...
+
+
+class AgentBase:
+    """No-op defaults of the protocol's optional parts, which only SSOC fills in; every agent derives from it, so
+    the trainer calls them without asking what the agent is."""
+
+    finished: bool = False
+    # SSOC: the trainer ends each option itself (end_option) after checkpointing it (defer_option_end), and a
+    # stopped option may wait for that (option_end_pending); its finished options' stats (history); the env steps
+    # of its rollouts, which the trainer's loop does not see (side_env_steps; False below: a run resumed from a
+    # checkpoint made before they were counted)
+    defer_option_end: bool = False
+    option_end_pending: bool = False
+    history: list[dict] | None = None
+    side_env_steps: int = 0
+    side_env_steps_complete: bool = True
+
+    def bind_env(self, env: Any) -> Any:
+        """The environment the next decisions are made in (SSOC's termination oracle reads its state); returns
+        the one bound before."""
+        return None
+
+    def end_option(self) -> dict[str, float]:
+        """End the option whose stop rule fired (SSOC; see ``defer_option_end``)."""
+        return {}
+
+    def close(self) -> None:
+        """Release what the agent holds beyond its networks (SSOC: its rollout environments)."""
+
 
 def set_learning_rate(agent: Agent, lr: float) -> int:
     """Give every param group of every optimizer of ``agent`` the step size ``lr``; returns how many groups.

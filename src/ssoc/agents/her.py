@@ -48,6 +48,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from ssoc.agents.base import AgentBase
 from ssoc.agents.sac import SACLearner, batch_to_tensors
 from ssoc.config import RunConfig
 from ssoc.errors import UserError
@@ -180,7 +181,7 @@ def relabel_episode(episode: list[Step], spec: GoalSpec) -> list[Step]:
     ]
 
 
-class HERAgent:
+class HERAgent(AgentBase):
     """SAC from a prioritized buffer filled with whole episodes and their hindsight-relabelled copies."""
 
     name = "sac-her"

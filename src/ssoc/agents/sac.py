@@ -28,6 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from ssoc.agents.base import AgentBase
 from ssoc.nets import (
     CategoricalPolicy,
     DiscreteQHead,
@@ -297,7 +298,7 @@ class SACLearner(nn.Module):
         self.updates = int(sd["updates"])
 
 
-class SACAgent:
+class SACAgent(AgentBase):
     """SAC with a replay buffer: random actions for ``learning_starts`` steps, then ``gradient_steps``
     updates every ``train_every`` environment steps. Evaluation acts with the policy mean (argmax for
     discrete actions) when ``eval_deterministic``, else samples (the paper's Duckietown rule)."""

@@ -92,6 +92,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ssoc.agents.base import AgentBase
 from ssoc.agents.sac import SACConfig, SACLearner, batch_to_tensors, make_adam, polyak_update
 from ssoc.config import RunConfig
 from ssoc.nets import (
@@ -455,7 +456,7 @@ class SOCLearner(nn.Module):
     load_optim_state_dict = SACLearner.load_optim_state_dict
 
 
-class SOCAgent:
+class SOCAgent(AgentBase):
     """SOC behind the trainer's agent protocol: call-and-return execution, replay with o_t, SAC-style updates.
 
     Random actions (with options still executed call-and-return) for the first ``learning_starts`` steps, then

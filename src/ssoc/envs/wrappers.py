@@ -200,6 +200,17 @@ class FrameStack(_ImageWrapper, gym.utils.RecordConstructorArgs):
         self._empty = True
         return super().reset(seed=seed, options=options)
 
+    def get_state(self) -> dict[str, Any]:
+        """The stack's contents (a copy): with the simulator's state, what the next observations depend on."""
+        return {"ring": self._ring.copy(), "pos": self._pos, "empty": self._empty}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Put back a :meth:`get_state` of a stack of the same shape."""
+        if state["ring"].shape != self._ring.shape:
+            raise ValueError(f"a frame stack of shape {state['ring'].shape}, not {self._ring.shape}")
+        self._ring[:] = state["ring"]
+        self._pos, self._empty = int(state["pos"]), bool(state["empty"])
+
     def _image(self, image: np.ndarray) -> np.ndarray:
         frame = image.reshape(self._frame_shape)
         k = self.k

@@ -56,6 +56,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from ssoc.agents.base import AgentBase
 from ssoc.agents.sac import SACLearner, batch_to_tensors, make_adam, polyak_update
 from ssoc.agents.ssoc import extensions
 from ssoc.agents.ssoc.checkpoint import SSOCCheckpoint
@@ -74,12 +75,12 @@ from ssoc.nets import obs_to_tensors
 from ssoc.replay import ReplayBuffer
 
 
-class SSOCAgent(BCERefit, SSOCCheckpoint):
+class SSOCAgent(AgentBase, BCERefit, SSOCCheckpoint):
     """SSOC behind the trainer's agent protocol. ``finished`` becomes True when the last option is done.
 
     ``termination`` is the test Algorithm 2 asks (:class:`~ssoc.agents.ssoc.termination.TerminationTest`): the
-    learned betas, or the termination oracle with ``ssoc_oracle="select"``; assign another to evaluate the same
-    options under it. ``ext`` holds the research extensions (None: the paper)."""
+    learned betas, or the termination oracle with ``ssoc_oracle="select"``; :meth:`use_termination` installs
+    another to evaluate the same options under it. ``ext`` holds the research extensions (None: the paper)."""
 
     name = "ssoc"
 
@@ -127,10 +128,21 @@ class SSOCAgent(BCERefit, SSOCCheckpoint):
         prev = getattr(self, "cfg", cfg)
         self.cfg = cfg
         self._oracle = None  # built for the current action rule when first asked
-        self.termination: TerminationTest = (
-            OracleTermination(self) if cfg.ssoc_oracle == "select" else LearnedTermination(self)
-        )
+        self._install_termination()
         return prev
+
+    def use_termination(self, test: TerminationTest | None) -> None:
+        """Select by ``test`` from now on, e.g. ``OracleTermination(agent, levels={1})`` (None: the learned betas
+        again). It stays across :meth:`set_config`, except that ``ssoc_oracle="select"`` puts the oracle at every
+        level while it is set."""
+        self._injected = test
+        self._install_termination()
+
+    def _install_termination(self) -> None:
+        injected = getattr(self, "_injected", None)
+        self.termination: TerminationTest = (
+            OracleTermination(self) if self.cfg.ssoc_oracle == "select" else injected or LearnedTermination(self)
+        )
 
     # ------------------------------------------------------------------ options
     @property
