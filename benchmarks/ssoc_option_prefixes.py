@@ -64,11 +64,13 @@ from typing import Any
 
 import numpy as np
 
+from ssoc.agents.ssoc import OracleTermination
 from ssoc.config import heldout_env_kwargs, with_start_jitter
 from ssoc.errors import UserError, run_script
+from ssoc.experiments.prefixes import prefix_rows, set_rule
 from ssoc.nets import plain_paths
 from ssoc.oracle import TerminationOracle, roc_auc, snapshot
-from ssoc.trainer import evaluate, load_agent
+from ssoc.trainer import load_agent
 
 HELDOUT_SEED = 3_000_017  # held-out rollouts for the beta measurement: not the evaluation starts
 
@@ -88,19 +90,6 @@ def run_dirs(paths: list[Path]) -> list[Path]:
     return out
 
 
-def _set_rule(agent: Any, cfg: Any, deterministic: bool, selection: str) -> Any:
-    """A copy of ``cfg`` with the action rule and the selection rule, installed in the agent."""
-    over: dict[str, Any] = {"eval_deterministic": deterministic}
-    if selection == "oracle":
-        over.update(ssoc_oracle="select", ssoc_selection="bottom_up")
-    elif selection != "config":
-        over.update(ssoc_selection=selection, ssoc_oracle="off")
-    new = dataclasses.replace(cfg, **over)
-    agent.cfg = new
-    agent._oracle = None  # rebuilt for the new action rule when asked
-    return new
-
-
 def _parse_levels(flag: str, text: str) -> list[int]:
     """1-based levels from a comma-separated list such as ``1,2``."""
     try:
@@ -112,47 +101,7 @@ def _parse_levels(flag: str, text: str) -> list[int]:
 def oracle_at_levels(agent: Any, levels: set[int]) -> None:
     """Make ``agent`` ask the termination oracle instead of its classifier beta_{1..i} for the 1-based levels i
     in ``levels`` (the others stay learned); the oracle reads the env that evaluation binds."""
-    learned = agent._terminates
-
-    def terminates(obs_t: Any, i: int, action_env: Any) -> bool:
-        if i + 1 not in levels:
-            return learned(obs_t, i, action_env)
-        thr = agent.cfg.beta_threshold
-        return agent.oracle_value(i + 1, agent._to_env(action_env), threshold=thr) > thr
-
-    agent._terminates = terminates
-
-
-def prefix_rows(
-    agent: Any, cfg: Any, episodes: int, selection: str, rules: tuple[bool, ...] = (True, False)
-) -> list[dict[str, Any]]:
-    options = list(agent.options)
-    rows = []
-    try:
-        for deterministic in rules:
-            c = _set_rule(agent, cfg, deterministic, selection)
-            for j in range(1, len(options) + 1):
-                agent.options = options[:j]
-                res = evaluate(agent, c, episodes)
-                lens = [r["length"] for r in res["per_episode"]]
-                counts = np.zeros(len(options))
-                for r in res["per_episode"]:
-                    f = r.get("option_fraction", [])
-                    counts[: len(f)] += f
-                row = {
-                    "actions": "mean" if deterministic else "sampled",
-                    "options": j,
-                    "length_mean": float(np.mean(lens)),
-                    "length_std": float(np.std(lens)),
-                    "lengths": [int(v) for v in lens],
-                    "success_rate": res.get("success_rate"),
-                    "option_share": (counts / max(counts.sum(), 1)).round(3).tolist(),
-                }
-                rows.append(row)
-    finally:
-        agent.options = options
-        agent.cfg = cfg
-    return rows
+    agent.use_termination(OracleTermination(agent, levels))
 
 
 @contextlib.contextmanager
@@ -162,7 +111,7 @@ def _oracle_session(agent: Any, cfg: Any, selection: str) -> Iterator[tuple[Any,
     from ssoc.envs.factory import make_env
 
     options = list(agent.options)
-    c = _set_rule(agent, cfg, cfg.eval_deterministic, selection)
+    c = set_rule(agent, cfg, cfg.eval_deterministic, selection)
     oracle = TerminationOracle.from_config(c)
     env = make_env(c.env, c.frame_stack, c.env_kwargs)
     try:
@@ -172,8 +121,7 @@ def _oracle_session(agent: Any, cfg: Any, selection: str) -> Iterator[tuple[Any,
     finally:
         agent.options = options
         agent.bind_env(None)
-        agent.cfg = cfg
-        agent._oracle = None
+        agent.set_config(cfg)
         env.close()
         oracle.close()
 
@@ -204,7 +152,7 @@ def beta_quality(agent: Any, cfg: Any, n_states: int, selection: str, rollout_op
                         a_unit = a_t if agent.discrete else opt.learner.to_unit_action(a_t.float())
                         p = float(torch.sigmoid(opt.beta(obs_t, a_unit))[0])
                     probs[i].append(p)
-                    truth[i].append(oracle.value(agent, env, i + 1, agent._to_env(a_t)))
+                    truth[i].append(oracle.value(agent, env, i + 1, agent.to_env_action(a_t)))
                 action = agent.act(obs, explore=False)
                 obs, _, terminated, truncated, _ = env.step(action)
                 done = terminated or truncated
@@ -486,14 +434,14 @@ def measure(args: argparse.Namespace) -> None:
     for run in run_dirs(args.paths):
         cfg, agent, env = load_agent(run)
         env.close()
-        if args.threshold is not None:
-            cfg = dataclasses.replace(cfg, beta_threshold=args.threshold)
-            agent.cfg = cfg
-        if args.start_jitter is not None:
-            cfg = with_start_jitter(cfg, args.start_jitter)
-            agent.cfg = cfg
         if cfg.algo != "ssoc":
             raise UserError(f"{run} is not an SSOC run ({cfg.algo})")
+        if args.threshold is not None:
+            cfg = dataclasses.replace(cfg, beta_threshold=args.threshold)
+            agent.set_config(cfg)
+        if args.start_jitter is not None:
+            cfg = with_start_jitter(cfg, args.start_jitter)
+            agent.set_config(cfg)
         episodes = args.episodes or max(cfg.eval_episodes, 1)
         if args.options:
             if not 1 <= args.options <= agent.k:

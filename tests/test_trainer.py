@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from conftest import tiny_config
+from ssoc.agents.base import AgentBase
 from ssoc.checkpoint import CheckpointError, load_checkpoint, save_atomic
 from ssoc.cli import main as cli_main
 from ssoc.config import ConfigError, RunConfig
@@ -228,6 +229,29 @@ def test_a_config_json_with_a_retired_field_loads_without_it(tmp_path, capsys):
         apply_overrides(cfg, {"goal_terminations": True})
 
 
+@pytest.mark.parametrize(
+    "field, kept, other", [("handover_check", 0, 14), ("earlier_beta_anchor_states", "all", "failures")]
+)
+def test_a_dropped_variant_loads_at_the_papers_value_and_is_refused_at_any_other(tmp_path, field, kept, other):
+    """Tried and dropped variants are gone from the config: a config.json that holds the value under which the agent
+    did what it does today loads without the field; any other value is refused in one line that names the last
+    commit that ran it, since today's agent would resume it as something else."""
+    from ssoc.errors import UserError
+    from ssoc.trainer import load_run_config
+
+    run(tmp_path, "run", algo="ssoc", steps=60)
+    path = tmp_path / "run" / "config.json"
+    info = json.loads(path.read_text())
+    for value, ok in ((kept, True), (other, False)):
+        info["config"][field] = value
+        path.write_text(json.dumps(info))
+        if ok:
+            assert not hasattr(load_run_config(tmp_path / "run"), field)
+        else:
+            with pytest.raises(UserError, match=f"{field}={other!r}: .*0343d15"):
+                load_run_config(tmp_path / "run")
+
+
 def test_resume_counts_the_eval_schedule_from_the_final_eval(tmp_path):
     cfg = tiny_config(eval_every=120)
     t = Trainer(cfg, tmp_path / "run", progress=False)
@@ -242,7 +266,7 @@ def test_resume_counts_the_eval_schedule_from_the_final_eval(tmp_path):
     assert [s for s in evals if 300 < s < 400] == []  # 300 + eval_every lies past the budget: no extra eval
 
 
-class _Straight:
+class _Straight(AgentBase):
     """Drives straight ahead: enough for evaluate's bookkeeping."""
 
     def begin_episode(self, training: bool) -> None:
