@@ -454,8 +454,25 @@ def test_export_is_weights_only_and_evaluates_as_the_run(tmp_path, capsys, algo)
     path = tmp_path / "kept" / "agent.pt"
     assert path.stat().st_size < (run / "checkpoint.pt").stat().st_size / 2
     ck = load_checkpoint(path)
-    assert ck["format"] == "ssoc-weights-1" and ck["algo"] == algo and "buffers" not in ck
+    assert ck["format"] == "ssoc-weights-2" and ck["algo"] == algo and "buffers" not in ck
     assert "summary" in ck and ck["config"]["seed"] == 0
+
+    def names(tree, out=None) -> set:  # noqa: ANN001 - every key of the nested state
+        out = set() if out is None else out
+        if isinstance(tree, dict):
+            for k, v in tree.items():
+                out.add(k)
+                names(v, out)
+        elif isinstance(tree, list):
+            for v in tree:
+                names(v, out)
+        return out
+
+    # only what acting reads: no polyak targets, no beta target, no critic heads; the actor, encoder and betas
+    held = names(ck["agent"])
+    assert not any(n.startswith(("target_", "beta_target", "critic.")) for n in held)
+    assert any(n.startswith("actor.") for n in held) and any(n.startswith("encoder.") for n in held)
+    assert ("beta" in held) == (algo == "ssoc")
 
     def optimizer_states(tree) -> list:  # noqa: ANN001
         if isinstance(tree, dict):
@@ -475,3 +492,17 @@ def test_export_is_weights_only_and_evaluates_as_the_run(tmp_path, capsys, algo)
     assert main(["eval", str(tmp_path / "junk.pt")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "junk.pt" in err
+
+
+def test_a_committed_export_of_the_first_format_still_evaluates(tmp_path):
+    """ssoc-weights-1 files (every network, targets included) committed as campaign evidence load as before."""
+    import shutil
+    from pathlib import Path
+
+    src = (
+        Path(__file__).resolve().parents[1]
+        / "docs/evidence/campaign/navigation_3/weights/corridor-rays-hard-sac-seed0.pt"
+    )
+    shutil.copy(src, tmp_path / "old.pt")
+    assert main(["eval", str(tmp_path / "old.pt"), "--episodes", "1"]) == 0
+    assert json.loads((tmp_path / "old-eval.json").read_text())["episodes"] == 1

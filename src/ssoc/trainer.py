@@ -770,23 +770,44 @@ class Trainer:
         self.agent.close()  # SSOC keeps envs for its termination rollouts
 
 
-EXPORT_FORMAT = "ssoc-weights-1"
+# ssoc-weights-1 held every network (targets and critics too); -2 only those acting reads (a third of the size)
+EXPORT_FORMAT = "ssoc-weights-2"
+EXPORT_FORMATS = ("ssoc-weights-1", EXPORT_FORMAT)
+_NOT_FOR_ACTING = ("target_", "beta_target")
 
 
-def _weights_only(tree: Any) -> Any:
-    """An agent state dict without optimizer states (the ``optim`` / ``beta_opt`` entries, emptied)."""
+def _acting_only(tree: Any, drop: tuple[str, ...]) -> Any:
+    """An agent state dict without optimizer states (the ``optim`` / ``beta_opt`` entries, emptied) and without
+    the entries whose name starts with one of ``drop`` (:data:`_NOT_FOR_ACTING`: the polyak targets and SSOC's
+    ``beta_target``; ``"critic."``: the SAC family's critic heads)."""
     if isinstance(tree, dict):
-        return {k: {} if k in ("optim", "beta_opt") else _weights_only(v) for k, v in tree.items()}
+        return {
+            k: {} if k in ("optim", "beta_opt") else _acting_only(v, drop)
+            for k, v in tree.items()
+            if not k.startswith(drop)
+        }
     if isinstance(tree, list):
-        return [_weights_only(v) for v in tree]
+        return [_acting_only(v, drop) for v in tree]
     return tree
+
+
+def _overlay(base: Any, part: Any) -> Any:
+    """``base`` (a fresh agent's state dict) with every entry ``part`` holds put in its place. A list longer in
+    ``part`` (a trained SSOC's options; a fresh agent has one) takes base's last element as every extra one's
+    template: the options' networks have one structure."""
+    if isinstance(base, dict) and isinstance(part, dict):
+        return {**base, **{k: _overlay(base[k], v) if k in base else v for k, v in part.items()}}
+    if isinstance(base, list) and isinstance(part, list) and base:
+        return [_overlay(base[min(i, len(base) - 1)], p) for i, p in enumerate(part)]
+    return part
 
 
 def export_weights(run_dir: str | Path, out: str | Path | None = None, checkpoint: str = "last") -> Path:
     """Write the run's trained agent as a weights-only file (default ``RUN_DIR/agent.pt``): its config and the
-    networks it acts with (SSOC: every option's policy and nested beta), no replay, no optimizer state. ``ssoc eval``
+    networks it acts with (SSOC: every option's policy, its encoder and its nested beta), no replay, no optimizer
+    state, no target networks, no critic heads (SOC keeps its critic: it picks options by their values). ``ssoc eval``
     and :func:`load_agent` take the file in place of a run directory, so the agent stays checkable after its
-    machine is gone."""
+    machine is gone; it evaluates, it does not train on."""
     run_dir = Path(run_dir)
     cfg, agent, env = load_agent(run_dir, checkpoint=checkpoint)
     env.close()
@@ -797,7 +818,7 @@ def export_weights(run_dir: str | Path, out: str | Path | None = None, checkpoin
         "config": info["config"],
         "run": {k: v for k, v in info.items() if k != "config"},
         "source": f"{run_dir.name}/{'checkpoint.pt' if checkpoint == 'last' else BEST_CHECKPOINT}",
-        "agent": _weights_only(agent.state_dict()),
+        "agent": _acting_only(agent.state_dict(), _NOT_FOR_ACTING + (() if cfg.algo == "soc" else ("critic.",))),
     }
     for name in ("summary.json", "options.json"):
         if (run_dir / name).is_file():
@@ -825,7 +846,7 @@ def load_agent(
         raise UserError(f"checkpoint {checkpoint!r}: choose last or best")
     if run_dir.is_file():  # a weights export: its config travels inside it
         ck = load_checkpoint(run_dir, device or "cpu")
-        if ck.get("format") != EXPORT_FORMAT:
+        if ck.get("format") not in EXPORT_FORMATS:
             raise CheckpointError(f"{run_dir} is not an ssoc weights export (ssoc export RUN_DIR writes one)")
         cfg, mismatch = config_from_stored(ck, run_dir), f"{run_dir} does not match its own config"
     else:
@@ -850,8 +871,11 @@ def load_agent(
     setup_torch(cfg)
     env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
     agent = make_agent(cfg, env.observation_space, env.action_space)
+    state = ck["agent"]
+    if run_dir.is_file() and ck["format"] != "ssoc-weights-1":  # the networks acting does not read stay as built
+        state = _overlay(_acting_only(agent.state_dict(), ()), state)  # the fresh agent, optimizers emptied
     try:
-        agent.load_state_dict(ck["agent"])
+        agent.load_state_dict(state)
     except (KeyError, RuntimeError, ValueError) as e:
         raise CheckpointError(f"{mismatch}: {mismatch_summary(e)}") from e
     return cfg, agent, env
