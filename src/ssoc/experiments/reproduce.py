@@ -66,7 +66,7 @@ _COLOUR_BUDGET = (
 )
 _ARROW_BUDGET = (
     "SAC seed 0 (calibration, 30k steps, 20 random arrow mazes every 2k): from 6k on it drives to the goals (~160 "
-    "steps) but reaches the arrow's goal in 0.15-0.35 of the episodes, below a coin's 0.5: below the ceiling at 30k"
+    "steps) but reaches the arrow's goal in 0.1-0.35 of the episodes to 30k (0.2 at 30k), below a coin's 0.5"
 )
 _DT_BUDGET = (
     "SAC seed 0 (calibration, 50k steps): evaluations at random steering's ~67 steps to 20k, then 249-273 at 26k-30k, "
