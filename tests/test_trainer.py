@@ -501,7 +501,7 @@ def test_cli_interrupt_names_how_each_command_carries_on(tmp_path, monkeypatch, 
     def eval_interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr("ssoc.trainer.load_agent", eval_interrupted)
+    monkeypatch.setattr("ssoc.rundir.load_agent", eval_interrupted)
     assert cli_main(["eval", str(tmp_path / "r")]) == 130
     assert capsys.readouterr().err == "ssoc eval: interrupted\n"
 
@@ -785,9 +785,9 @@ def test_a_resume_with_another_ranking_starts_afresh_and_with_save_best_off_leav
 def test_best_metric_success_rate_falls_back_to_the_return_with_a_warning(tmp_path, capsys):
     t = Trainer(tiny_config(save_best=True, best_metric="success_rate"), tmp_path / "run", progress=False)
     try:
-        assert t._best_score({"return_mean": -2.0, "length_mean": 7.0, "success_rate": 0.5}) == (0.5, "success_rate")
-        assert t._best_score({"return_mean": -2.0, "length_mean": 7.0}) == (-2.0, "return_mean")
-        assert t._best_score({"return_mean": -3.0, "length_mean": 7.0}) == (-3.0, "return_mean")
+        assert t.best.score_of({"return_mean": -2.0, "length_mean": 7.0, "success_rate": 0.5}) == (0.5, "success_rate")
+        assert t.best.score_of({"return_mean": -2.0, "length_mean": 7.0}) == (-2.0, "return_mean")
+        assert t.best.score_of({"return_mean": -3.0, "length_mean": 7.0}) == (-3.0, "return_mean")
         err = capsys.readouterr().err.strip().splitlines()
         assert (
             len(err) == 1 and err[0].startswith("warning: best_metric success_rate") and "reports no success" in err[0]

@@ -67,7 +67,7 @@ class Policy:
         self.last_option: int | None = None
 
     def _load(self, deterministic: bool | None) -> tuple[Any, Any, tuple]:
-        from ssoc.trainer import load_agent
+        from ssoc.rundir import load_agent
 
         cfg, agent, env = load_agent(self.path, self.device, eval_deterministic=deterministic)
         spaces = (env.observation_space, env.action_space)

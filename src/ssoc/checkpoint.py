@@ -6,6 +6,7 @@ import json
 import os
 import re
 import tempfile
+from collections import defaultdict
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -13,6 +14,8 @@ from typing import Any, BinaryIO
 import torch
 
 from ssoc.errors import UserError
+
+CHECKPOINT_FORMAT = 1  # the trainer's checkpoint.pt and best.pt
 
 
 class CheckpointError(UserError):
@@ -127,3 +130,28 @@ class RunDirLock:
         if self._file is not None:
             self._file.close()  # closing the descriptor drops the flock
             self._file = None
+
+
+def first_nonfinite_tensor(tree: Any, prefix: str = "") -> str | None:
+    """Dotted name of the first floating-point tensor in ``tree`` (nested dicts and lists, e.g. a state dict)
+    that holds a NaN or inf, or None: one host-device sync per device, not one per tensor."""
+    named: list[tuple[str, torch.Tensor]] = []
+
+    def walk(x: Any, name: str) -> None:
+        if isinstance(x, torch.Tensor):
+            if x.is_floating_point() or x.is_complex():
+                named.append((name, x))
+        elif isinstance(x, dict):
+            for k, v in x.items():
+                walk(v, f"{name}.{k}" if name else str(k))
+        elif isinstance(x, list | tuple):
+            for i, v in enumerate(x):
+                walk(v, f"{name}.{i}" if name else str(i))
+
+    walk(tree, prefix)
+    by_device: dict[torch.device, list[torch.Tensor]] = defaultdict(list)
+    for _, t in named:
+        by_device[t.device].append(torch.isfinite(t).all())
+    if all(bool(torch.stack(flags).all()) for flags in by_device.values()):
+        return None
+    return next(name for name, t in named if not bool(torch.isfinite(t).all()))

@@ -392,7 +392,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_train(args: argparse.Namespace) -> int:
     from ssoc.config import apply_resume_overrides, parse_set_args, unread_fields
     from ssoc.presets import DEFAULT_PRESET_FOR_ENV, build_config
-    from ssoc.trainer import Trainer, load_run_config
+    from ssoc.rundir import load_run_config
+    from ssoc.trainer import Trainer
 
     # The config is built and validated (ssoc.config.FIELD_RULES) before the Trainer makes an env or a run dir.
     if args.resume is not None:
@@ -446,7 +447,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     from ssoc.checkpoint import write_json_atomic
     from ssoc.config import check_start_jitter, heldout_env_kwargs, with_start_jitter
-    from ssoc.trainer import evaluate, load_agent
+    from ssoc.evaluation import evaluate
+    from ssoc.rundir import load_agent
 
     if args.episodes < 1:
         raise UserError("--episodes must be >= 1")
@@ -508,7 +510,7 @@ def _print_option_table(agent: object, cfg: object, episodes: int, path: Path) -
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from ssoc.trainer import export_weights
+    from ssoc.rundir import export_weights
 
     path = export_weights(args.run_dir, args.out, checkpoint=args.checkpoint)
     print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB): `ssoc eval {path}` evaluates it")
@@ -518,8 +520,10 @@ def cmd_export(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     from ssoc.checkpoint import write_json_atomic
     from ssoc.config import parse_set_args
+    from ssoc.evaluation import evaluate
     from ssoc.presets import build_config
-    from ssoc.trainer import Trainer, evaluate, load_agent, load_run_config
+    from ssoc.rundir import load_agent, load_run_config
+    from ssoc.trainer import Trainer
 
     resume = (args.out / "checkpoint.pt").exists()
     if resume:  # an existing demo run continues with its own config.json, as `ssoc train --resume` does

@@ -39,7 +39,7 @@ def prefix_rows(
 ) -> list[dict[str, Any]]:
     """Evaluate options 1..j for j = 1..k under each action rule in ``rules`` (True: the policy mean) and the
     ``selection`` rule, on the trainer's evaluation starts; the agent gets its options and config back."""
-    from ssoc.trainer import evaluate
+    from ssoc.evaluation import evaluate
 
     options = list(agent.options)
     rows = []

@@ -70,7 +70,8 @@ def run_one(spec: RunSpec | dict, progress: bool = False) -> dict[str, Any]:
     """Train (or resume, or skip) one run; returns its summary. Runs in a worker process."""
     from ssoc.config import apply_overrides
     from ssoc.presets import build_config
-    from ssoc.trainer import Trainer, load_run_config
+    from ssoc.rundir import load_run_config
+    from ssoc.trainer import Trainer
 
     if isinstance(spec, dict):
         spec = RunSpec(**spec)
@@ -143,7 +144,7 @@ def check_existing_run(run_dir: Path, cfg: Any) -> None:
     a run made with other settings would stand in the summary for this one (only :data:`SWEEP_FREE_FIELDS` may
     differ)."""
     from ssoc.config import reads
-    from ssoc.trainer import load_run_config
+    from ssoc.rundir import load_run_config
 
     if not ((run_dir / "checkpoint.pt").is_file() or (run_dir / "summary.json").is_file()):
         return  # a folder whose run never reached a checkpoint starts afresh
