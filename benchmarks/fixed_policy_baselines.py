@@ -17,8 +17,8 @@ import gymnasium as gym
 import numpy as np
 
 import ssoc  # noqa: F401  (registers the ids)
+from ssoc.config import EVAL_SEED_OFFSET
 from ssoc.errors import run_script
-from ssoc.trainer import EVAL_SEED_OFFSET
 
 
 def constant_action(space: gym.Space) -> np.ndarray | int:

@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ssoc.trainer import EVAL_SEED_OFFSET  # the test episodes of `ssoc eval`
+from ssoc.config import EVAL_SEED_OFFSET  # the test episodes of `ssoc eval`
 
 
 def evaluate(model, episodes: int) -> list[float]:  # noqa: ANN001

@@ -306,3 +306,26 @@ def test_same_run_check_tells_a_rerun_from_another_seed(tmp_path):
     assert res.returncode == 2 and "not a run log" in res.stderr and res.stderr.count("\n") == 1
     res, _ = check("a", "missing")
     assert res.returncode == 2 and res.stderr.count("\n") == 1 and "no episodes.csv" in res.stderr
+
+
+def test_every_benchmark_script_imports():
+    """Each benchmarks/*.py loads (its imports resolve against today's package: a moved name breaks it here, not
+    when someone next runs it). Scripts for the peer libraries (SB3, SBX) are left out: they run in their own venvs."""
+    code = """
+import importlib.util, pathlib, sys
+sys.path.insert(0, sys.argv[1])  # as when a script runs: its folder first (scripts import their siblings)
+bad = []
+for path in sorted(pathlib.Path(sys.argv[1]).glob("*.py")):
+    text = path.read_text()
+    if "stable_baselines3" in text or "sbx" in text:
+        continue
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    try:
+        spec.loader.exec_module(importlib.util.module_from_spec(spec))
+    except Exception as e:  # noqa: BLE001
+        bad.append(f"{path.name}: {type(e).__name__}: {e}")
+print("\\n".join(bad))
+"""
+    out = subprocess.run([sys.executable, "-c", code, str(ROOT / "benchmarks")], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "", out.stdout
