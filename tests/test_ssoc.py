@@ -1070,3 +1070,81 @@ def test_the_budget_counts_the_rollouts_unless_told_otherwise(tmp_path, budget, 
         assert summary["env_steps_total"] == steps > summary["steps"]
     else:
         assert summary["steps"] == steps < summary["env_steps_total"]
+
+
+# ------------------------------------------------------------------ the plateau stop rule (issue 40)
+def _plateau_agent(**kw) -> SSOCAgent:
+    cfg = tiny_config(algo="ssoc", max_options=2, stop_rule="plateau", stop_patience=2, stop_min_updates=5,
+                      eval_every=50, best_metric="length", **kw)  # fmt: skip
+    env = make_env(cfg.env)
+    return SSOCAgent(env.observation_space, env.action_space, cfg)
+
+
+def test_plateau_rule_ends_an_option_after_patience_evaluations_without_a_new_best():
+    agent = _plateau_agent()
+    opt = agent.current
+    agent.option_updates = 0
+    agent.evaluated({"return_mean": -1.0, "length_mean": 99.0})  # in its warm-up: not counted
+    assert agent.stop.best is None and agent.stop_reason is None
+    agent.option_updates = 3
+    for length in (10.0, 30.0, 20.0):  # a best at 30, then one below it
+        agent.evaluated({"return_mean": -1.0, "length_mean": length})
+    assert agent.stop.best == 30.0 and agent.stop.stale == 1 and agent.stop_reason is None
+    agent.evaluated({"return_mean": -1.0, "length_mean": 25.0})  # patience used up, but only 3 updates (< 5)
+    assert agent.stop_reason is None
+    agent.option_updates = 6
+    agent.evaluated({"return_mean": -1.0, "length_mean": 29.0})
+    assert agent.stop_reason == "plateau" and agent.current is opt
+    agent.option_updates = 0
+    agent._check_finished()  # alpha_min is not the rule here: alpha far above it changes nothing either way
+    assert agent.stop_reason == "plateau"
+
+
+def test_plateau_rule_freezes_the_option_as_it_was_at_its_best_evaluation():
+    torch.manual_seed(0)
+    agent = _plateau_agent(bce_rollout_transitions=40, bce_steps=2)
+    opt = agent.current
+    agent.option_updates = 10
+    agent.evaluated({"return_mean": -1.0, "length_mean": 50.0})
+    at_best = {k: v.clone() for k, v in opt.learner.state_dict().items()}
+    beta_at_best = {k: v.clone() for k, v in opt.beta.state_dict().items()}
+    with torch.no_grad():  # training goes on after the best evaluation
+        for p in list(opt.learner.parameters()) + list(opt.beta.parameters()):
+            p.add_(0.5)
+    for length in (40.0, 45.0):
+        agent.evaluated({"return_mean": -1.0, "length_mean": length})
+    assert agent.stop_reason == "plateau"
+    agent._finish_option()
+    assert all(torch.equal(v, at_best[k]) for k, v in opt.learner.state_dict().items())
+    stats = agent.history[-1]
+    assert stats["stop_reason"] == "plateau" and stats["stop_restored_best"] == 50.0
+    # refit_first_beta is off (the tiny config's default): option 1's beta is its best copy, untouched by a refit
+    assert stats["bce_refit"].startswith("skipped")
+    assert all(torch.equal(v, beta_at_best[k]) for k, v in opt.beta.state_dict().items())
+    assert agent.k == 2 and agent.stop.best is None  # the next option starts afresh
+
+
+def test_plateau_rule_state_survives_a_checkpoint():
+    agent = _plateau_agent()
+    agent.option_updates = 4
+    for length in (12.0, 11.0):
+        agent.evaluated({"return_mean": -1.0, "length_mean": length})
+    again = _plateau_agent()
+    again.load_state_dict(agent.state_dict())
+    assert (again.stop.best, again.stop.stale, again.stop.best_step) == (12.0, 1, agent.stop.best_step)
+    assert all(torch.equal(v, agent.stop.weights["learner"][k]) for k, v in again.stop.weights["learner"].items())
+
+
+def test_plateau_rule_needs_periodic_evaluations():
+    with pytest.raises(ConfigError, match="stop_rule=plateau reads the periodic evaluations"):
+        validate_config(RunConfig(algo="ssoc", stop_rule="plateau", eval_every=0))
+
+
+def test_a_plateau_run_trains_end_to_end(tmp_path):
+    cfg = two_option_config(stop_rule="plateau", stop_patience=1, stop_min_updates=1, eval_every=40,
+                            eval_episodes=2, alpha_min=1e-9)  # fmt: skip
+    trainer = Trainer(cfg, tmp_path / "run", progress=False)
+    trainer.train()
+    trainer.close()
+    options = json.loads((tmp_path / "run" / "options.json").read_text())
+    assert options[0]["stop_reason"] == "plateau" and "stop_restored_best" in options[0]

@@ -111,6 +111,13 @@ class RunConfig:
     # none since its last (the earlier options stopped handing it states; it is kept). 0: never; it then runs to
     # option_max_steps. For the alpha_min rule alone, where such an option would never end
     option_idle_steps: int = 0
+    # What ends an option (docs/design.md, "The stop rule"): "alpha_min", the paper's (alpha_k < alpha_min), or
+    # "plateau", beyond the paper: the trainer's periodic evaluations of options 1..k (eval_every) have not beaten
+    # their best for stop_patience evaluations in a row, after at least stop_min_updates updates; the option is then
+    # frozen with its weights at that best evaluation (ssoc.agents.ssoc.stop)
+    stop_rule: Literal["alpha_min", "plateau"] = "alpha_min"
+    stop_patience: int = 3
+    stop_min_updates: int = 1000
     # Keep RUN_DIR/option{k}-end.pt: the checkpoint of the episode at which option k's stop rule fired, written
     # before the refits of its end (a run branched from it replays them, or tries others)
     option_end_checkpoints: bool = True
@@ -335,6 +342,9 @@ FIELD_RULES: dict[str, Rule] = {
     "refit_earlier_betas": _only(_BOOL, *_SSOC),
     "discard_untrained_options": _only(_BOOL, *_SSOC),
     "option_idle_steps": _only(_int(0), *_SSOC),
+    "stop_rule": _only(_literal("stop_rule"), *_SSOC),
+    "stop_patience": _only(_int(1), *_SSOC),
+    "stop_min_updates": _only(_int(0), *_SSOC),
     "option_end_checkpoints": _only(_BOOL, *_SSOC),
     "refit_check_episodes": _only(_int(0), *_SSOC),
     "refit_check_scope": _only(_literal("refit_check_scope"), *_SSOC),
@@ -454,6 +464,8 @@ def consistency_errors(c: RunConfig) -> list[str]:
         )
     if c.algo == "ssoc" and c.ssoc_oracle != "off" and c.oracle_horizon == 0 and c.gamma_beta >= 1:
         errors.append("ssoc_oracle needs gamma_beta < 1 (its default horizon) or oracle_horizon >= 1")
+    if c.algo == "ssoc" and c.stop_rule == "plateau" and not (c.eval_every > 0 and c.eval_episodes > 0):
+        errors.append("stop_rule=plateau reads the periodic evaluations: it needs eval_every > 0 and eval_episodes > 0")
     if c.algo == "ssoc" and c.option_idle_steps > 0 and not c.discard_untrained_options:
         errors.append("option_idle_steps needs discard_untrained_options: it would keep an untrained option")
     if c.algo == "ssoc" and c.earlier_beta_anchor > 0 and not c.earlier_beta_td:

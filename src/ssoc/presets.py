@@ -356,6 +356,10 @@ PRESETS["duckietown-arrows-state"] = {
 }  # fmt: skip
 PRESETS["duckietown-arrows-state-sac"] = {**PRESETS["duckietown-arrows-state"], "algo": "sac"}
 
+# Beyond the paper (issue 40): navigation_3's setting with the stop rule that follows the evaluations
+# (ssoc.agents.ssoc.stop): not measured yet; the paper presets keep alpha_min.
+PRESETS["corridor-rays-hard-plateau"] = {**PRESETS["corridor-rays-hard"], "stop_rule": "plateau"}
+
 # River Raid on the console's RAM (ssoc/RiverRaidRAM-v0): Table III with an MLP on the 128 bytes instead of the
 # Nature CNN on 4 stacked screens; the same actions, crash reward and tail storage. The campaign's cheap River Raid.
 for _name in ("riverraid", "riverraid-3", "riverraid-sac", "riverraid-soc", "riverraid-3-soc"):

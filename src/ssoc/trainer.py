@@ -344,7 +344,7 @@ class Trainer:
                             post[key] = f"{last_ep[key]:.3g}" if key == "alpha" else int(last_ep[key])
                     bar.set_postfix(post, refresh=False)
                 if cfg.eval_every and self.step - self.last_eval >= cfg.eval_every:
-                    self.run_eval()
+                    self.agent.evaluated(self.run_eval())  # SSOC's plateau stop rule reads the periodic ones
                 if done and self.step - self.last_checkpoint >= cfg.checkpoint_every:
                     self.save()
                     self.logger.flush()

@@ -60,6 +60,8 @@ class Agent(Protocol):
 
     def end_option(self) -> dict[str, float]: ...
 
+    def evaluated(self, res: dict[str, Any]) -> None: ...
+
     def close(self) -> None: ...
 
 
@@ -86,6 +88,9 @@ class AgentBase:
     def end_option(self) -> dict[str, float]:
         """End the option whose stop rule fired (SSOC; see ``defer_option_end``)."""
         return {}
+
+    def evaluated(self, res: dict[str, Any]) -> None:
+        """The trainer's periodic evaluation of the agent (SSOC's plateau stop rule reads it)."""
 
     def close(self) -> None:
         """Release what the agent holds beyond its networks (SSOC: its rollout environments)."""

@@ -63,6 +63,7 @@ from ssoc.agents.ssoc.checkpoint import SSOCCheckpoint
 from ssoc.agents.ssoc.option import Decision, Option
 from ssoc.agents.ssoc.refit import BCERefit
 from ssoc.agents.ssoc.selection import OptionRun, select
+from ssoc.agents.ssoc.stop import PlateauStop
 from ssoc.agents.ssoc.termination import (
     LearnedTermination,
     OracleTermination,
@@ -93,6 +94,8 @@ class SSOCAgent(AgentBase, BCERefit, SSOCCheckpoint):
         self.device = torch.device(cfg.device)
         self.rng = np.random.default_rng(cfg.seed + 7)
         self.ext = extensions.EarlierBetas(self) if extensions.wanted(cfg) else None
+        plateau = cfg.stop_rule == "plateau"  # beyond the paper: the stop rule follows the evaluations (stop.py)
+        self.stop = PlateauStop(cfg.stop_patience, cfg.stop_min_updates, cfg.best_metric) if plateau else None
         self.options: list[Option] = []
         self.finished = False
         # The option's stop rule fired at an episode's end and end_option() has not run yet (only with
@@ -184,6 +187,8 @@ class SSOCAgent(AgentBase, BCERefit, SSOCCheckpoint):
             self.ext.begin_option()  # before the new option exists: buffers D of the frozen betas
         self.options.append(self._make_option())
         self._make_buffers()
+        if self.stop is not None:
+            self.stop.reset()
         self.option_steps = self.option_updates = self.own_steps = self.last_update_step = 0
         self._option_elapsed = 0.0
         self.option_start_time = time.perf_counter()
@@ -470,10 +475,17 @@ class SSOCAgent(AgentBase, BCERefit, SSOCCheckpoint):
             m.update(self.ext.td_steps(b))
         return m
 
+    def evaluated(self, res: dict[str, Any]) -> None:
+        """The trainer's periodic evaluation of options 1..k: the plateau stop rule's input."""
+        if self.stop is not None and self.stop_reason is None and not self.finished:
+            if self.stop.evaluated(res, self.current, self.option_updates, self.option_steps):
+                self.stop_reason = "plateau"  # the option ends at this training episode's end
+
     def _check_finished(self) -> None:
         if self.stop_reason is not None:
             return
-        if self.option_updates > 0 and self.current.learner.alpha < self.cfg.alpha_min:
+        by_alpha = self.stop is None  # the paper's rule: "while alpha_k >= alpha_min"
+        if by_alpha and self.option_updates > 0 and self.current.learner.alpha < self.cfg.alpha_min:
             self.stop_reason = "alpha_min"
         elif self.option_steps >= self.cfg.option_max_steps:
             self.stop_reason = "step_budget"
@@ -506,6 +518,8 @@ class SSOCAgent(AgentBase, BCERefit, SSOCCheckpoint):
             opt.stats["discarded"] = "no update: options 1..k-1 handed it too few states to learn on"
             self.options.pop()
         else:
+            if self.stop is not None:  # frozen as it was at its best evaluation
+                opt.stats.update(self.stop.restore(opt))
             opt.freeze()
             if self.ext is not None and self.ext.refit_wanted(last, self.stop_reason):
                 opt.stats["earlier_betas"] = self.ext.refit()  # first, so that beta_{1..k}'s rollouts use them

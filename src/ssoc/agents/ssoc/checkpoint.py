@@ -33,6 +33,7 @@ class SSOCCheckpoint:
             "stop_reason": self.stop_reason or "",
             "history": json.dumps(self.history),
             "rng": json.dumps(self.rng.bit_generator.state),
+            "stop": {} if self.stop is None else self.stop.state_dict(),  # stop_rule="plateau"
         }
 
     def _option_state(self, o: Option) -> dict:
@@ -85,6 +86,8 @@ class SSOCCheckpoint:
         self.stop_reason = sd["stop_reason"] or None
         self.history = json.loads(sd["history"])
         self.rng.bit_generator.state = json.loads(sd["rng"])
+        if self.stop is not None and sd.get("stop"):
+            self.stop.load_state_dict(sd["stop"])
         self._make_buffers()  # the buffers of the option in training; the trainer restores them via buffers()
 
     def buffers(self) -> dict[str, ReplayBuffer]:
