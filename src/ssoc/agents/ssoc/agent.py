@@ -16,6 +16,7 @@ eq. (plus_one_reward): +1 on handing back               :meth:`SSOCAgent._option
 "Update pi_k and alpha_k ... with the SAC update"       :meth:`SSOCAgent._update` (``SACLearner.update``)
 eq. (td_update): beta trained like a Q-function         :meth:`SSOCAgent._update`, :func:`termination.beta_td_target`
 "while alpha_k >= alpha_min"                            :meth:`SSOCAgent._check_finished`
+a stop rule by competence (beyond the paper)           :class:`stop.PlateauStop` (``stop_rule="plateau"``)
 buffer D, labels gamma_beta^(T-t), eq. (bce_loss)       :class:`refit.BCERefit` (``refit_beta``)
 beyond the paper (off in the paper presets)            :class:`extensions.EarlierBetas` (``ext``; None = paper)
 =====================================================  =========================================================
