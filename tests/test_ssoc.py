@@ -1089,7 +1089,7 @@ def test_plateau_rule_ends_an_option_after_patience_evaluations_without_a_new_be
     agent.option_updates = 3
     for length in (10.0, 30.0, 20.0):  # a best at 30, then one below it
         agent.evaluated({"return_mean": -1.0, "length_mean": length})
-    assert agent.stop.best == 30.0 and agent.stop.stale == 1 and agent.stop_reason is None
+    assert agent.stop.best == (30.0, 30.0) and agent.stop.stale == 1 and agent.stop_reason is None
     agent.evaluated({"return_mean": -1.0, "length_mean": 25.0})  # patience used up, but only 3 updates (< 5)
     assert agent.stop_reason is None
     agent.option_updates = 6
@@ -1131,8 +1131,22 @@ def test_plateau_rule_state_survives_a_checkpoint():
         agent.evaluated({"return_mean": -1.0, "length_mean": length})
     again = _plateau_agent()
     again.load_state_dict(agent.state_dict())
-    assert (again.stop.best, again.stop.stale, again.stop.best_step) == (12.0, 1, agent.stop.best_step)
+    assert (again.stop.best, again.stop.stale, again.stop.best_step) == ((12.0, 12.0), 1, agent.stop.best_step)
     assert all(torch.equal(v, agent.stop.weights["learner"][k]) for k, v in again.stop.weights["learner"].items())
+
+
+def test_plateau_rule_sees_longer_failing_episodes_as_better_under_the_return():
+    """On a 0/-1 task every failing episode returns -1: ranked by the return alone (best_metric's default) nothing
+    would ever beat the first evaluation; the length breaks the tie."""
+    agent = _plateau_agent()
+    agent.set_config(dataclasses.replace(agent.cfg, best_metric="return"))
+    agent.stop.metric = "return"
+    agent.option_updates = 10
+    for length in (12.0, 40.0, 90.0):
+        agent.evaluated({"return_mean": -1.0, "length_mean": length})
+    assert agent.stop.best == (-1.0, 90.0) and agent.stop.stale == 0 and agent.stop_reason is None
+    agent.evaluated({"return_mean": 0.0, "length_mean": 50.0})  # a success ranks first, shorter or not
+    assert agent.stop.best == (0.0, 50.0)
 
 
 def test_plateau_rule_needs_periodic_evaluations():

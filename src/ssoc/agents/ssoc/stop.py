@@ -21,11 +21,12 @@ from ssoc.agents.ssoc.option import Option
 STOP_RULES = ("alpha_min", "plateau")
 
 
-def score_of(res: dict[str, Any], metric: str) -> float:
-    """An evaluation's score by ``best_metric`` (return, length or success_rate; the return where the env reports
-    no success)."""
+def score_of(res: dict[str, Any], metric: str) -> tuple[float, float]:
+    """An evaluation's score: by ``best_metric`` (return, length or success_rate; the return where the env reports
+    no success), ties broken by the episode length. On the paper's 0/-1 survival tasks every failing episode returns
+    -1 whatever its length, so the return alone would never see an option improve until it survives to the limit."""
     key = {"return": "return_mean", "length": "length_mean", "success_rate": "success_rate"}[metric]
-    return float(res.get(key, res["return_mean"]))
+    return float(res.get(key, res["return_mean"])), float(res["length_mean"])
 
 
 def _clone(sd: dict) -> dict:
@@ -42,7 +43,7 @@ class PlateauStop:
 
     def reset(self) -> None:
         """A new option begins: nothing seen yet."""
-        self.best: float | None = None
+        self.best: tuple[float, float] | None = None  # (score by best_metric, length)
         self.best_step = -1
         self.stale = 0
         self.weights: dict[str, dict] = {}
@@ -53,7 +54,7 @@ class PlateauStop:
         if updates == 0:
             return False
         score = score_of(res, self.metric)
-        if math.isfinite(score) and (self.best is None or score > self.best):
+        if all(map(math.isfinite, score)) and (self.best is None or score > self.best):
             self.best, self.best_step, self.stale = score, step, 0
             self.weights = {name: _clone(getattr(option, name).state_dict())
                             for name in ("learner", "beta", "beta_target")}  # fmt: skip
@@ -67,11 +68,17 @@ class PlateauStop:
             return {"stop_restored": "none (no evaluation after an update)"}
         for name, sd in self.weights.items():
             getattr(option, name).load_state_dict(sd)
-        return {"stop_restored_best": self.best, "stop_best_step": self.best_step}
+        return {
+            "stop_restored_best": self.best[0],
+            "stop_restored_length": self.best[1],
+            "stop_best_step": self.best_step,
+        }
 
     def state_dict(self) -> dict[str, Any]:
-        return {"best": self.best, "best_step": self.best_step, "stale": self.stale, "weights": self.weights}
+        best = None if self.best is None else list(self.best)
+        return {"best": best, "best_step": self.best_step, "stale": self.stale, "weights": self.weights}
 
     def load_state_dict(self, sd: dict[str, Any]) -> None:
-        self.best, self.best_step, self.stale = sd["best"], int(sd["best_step"]), int(sd["stale"])
+        self.best = None if sd["best"] is None else tuple(float(v) for v in sd["best"])
+        self.best_step, self.stale = int(sd["best_step"]), int(sd["stale"])
         self.weights = dict(sd["weights"])
