@@ -23,6 +23,16 @@ from ssoc.config import RunConfig
 BEST_CHECKPOINT = "best.pt"
 
 
+METRIC_FIELDS = {"return": "return_mean", "length": "length_mean", "success_rate": "success_rate"}
+
+
+def metric_field(res: dict[str, Any], metric: str) -> str:
+    """The evaluation result's field that ``best_metric`` names; the mean return where the env reports no
+    success (no ``success_rate`` in ``res``)."""
+    key = METRIC_FIELDS[metric]
+    return key if key in res else "return_mean"
+
+
 class BestKeeper:
     """best.pt of one run and the record of the best kept so far (``{step, score, metric, eval_episodes}``; None:
     no best yet), which every checkpoint carries."""
@@ -100,13 +110,12 @@ class BestKeeper:
 
     def score_of(self, res: dict[str, Any]) -> tuple[float, str]:
         """This evaluation's score by cfg.best_metric, and the result field it was read from."""
-        key = {"return": "return_mean", "length": "length_mean", "success_rate": "success_rate"}[self.cfg.best_metric]
-        if key not in res:  # an env that reports no info["success"]
+        key = metric_field(res, self.cfg.best_metric)
+        if key != METRIC_FIELDS[self.cfg.best_metric]:  # an env that reports no info["success"]
             if not self._warned:
                 print(f"warning: best_metric success_rate: {self.cfg.env} reports no success; best.pt is ranked by "
                       "the mean return instead", file=sys.stderr)  # fmt: skip
                 self._warned = True
-            key = "return_mean"
         return float(res[key]), key
 
     def maybe_save(self, res: dict[str, Any], step: int, agent: Agent) -> None:

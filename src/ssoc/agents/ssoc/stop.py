@@ -17,6 +17,7 @@ from typing import Any
 import torch
 
 from ssoc.agents.ssoc.option import Option
+from ssoc.best import metric_field
 
 STOP_RULES = ("alpha_min", "plateau")
 
@@ -25,8 +26,7 @@ def score_of(res: dict[str, Any], metric: str) -> tuple[float, float]:
     """An evaluation's score: by ``best_metric`` (return, length or success_rate; the return where the env reports
     no success), ties broken by the episode length. On the paper's 0/-1 survival tasks every failing episode returns
     -1 whatever its length, so the return alone would never see an option improve until it survives to the limit."""
-    key = {"return": "return_mean", "length": "length_mean", "success_rate": "success_rate"}[metric]
-    return float(res.get(key, res["return_mean"])), float(res["length_mean"])
+    return float(res[metric_field(res, metric)]), float(res["length_mean"])
 
 
 def _clone(sd: dict) -> dict:
