@@ -73,14 +73,14 @@ def prefix_rows(
 def has_oracle(cfg: RunConfig) -> bool:
     """Whether the run's environment gives the termination oracle its snapshots (get_state / set_state)."""
     from ssoc.envs.factory import make_env
-    from ssoc.oracle import snapshot
+    from ssoc.oracle import OracleError, snapshot
 
     env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
     try:
         env.reset(seed=0)
         snapshot(env)
         return True
-    except Exception:  # noqa: BLE001 - any env without snapshots
+    except OracleError:  # an env without get_state/set_state
         return False
     finally:
         env.close()
