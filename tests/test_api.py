@@ -106,3 +106,50 @@ def test_load_refuses_what_is_not_a_run(tmp_path):
     with pytest.raises(UserError, match="unknown environment"):
         ssoc.train("NoSuchEnv-v9", algo="sac", steps=10, out=tmp_path / "x", progress=False)
     assert not (tmp_path / "x").exists()  # nothing written half-way
+
+
+@pytest.mark.parametrize("algo", ["sac", "ssoc", "soc", "sac-her"])
+def test_an_acting_agent_has_no_replay_no_optimizer_and_acts_as_the_full_one(algo):
+    """make_agent(acting=True), which ssoc.load and ssoc eval use, builds the networks alone: its state dict loads
+    into it from a full agent, it picks the same actions, and a training call fails with a clear message."""
+    import torch
+
+    from ssoc.agents import make_agent
+    from ssoc.presets import build_config
+
+    her = algo == "sac-her"  # HER needs a goal in the observation: the instruction corridor's (its last 3)
+    env_id, extra = ("ssoc/CorridorInstructionRays-v0", {"her_goal_key": "tail:3"}) if her else ("ssoc/Drift-v0", {})
+    cfg = build_config(None, {"env": env_id, "algo": algo, "frame_stack": 0, "max_options": 2,
+                              "eval_deterministic": True, **TINY, **extra})  # fmt: skip
+    env = gym.make(cfg.env)
+    full = make_agent(cfg, env.observation_space, env.action_space)
+    lean = make_agent(cfg, env.observation_space, env.action_space, acting=True)
+    assert full.buffers() and full.optimizers()
+    assert lean.buffers() == {} and lean.optimizers() == {}
+    lean.load_state_dict(full.state_dict())
+    obs, _ = env.reset(seed=1)
+    for agent in (full, lean):
+        agent.begin_episode(training=False)
+    torch.manual_seed(0)
+    a_full = full.act(obs, explore=False)
+    torch.manual_seed(0)
+    a_lean = lean.act(obs, explore=False)
+    assert np.array_equal(np.asarray(a_full), np.asarray(a_lean))
+    lean.begin_episode(training=True)
+    a = lean.act(obs)
+    nxt, r, term, trunc, info = env.step(a)
+    with pytest.raises(RuntimeError, match="built for acting only"):
+        lean.observe(obs, a, r, nxt, term, trunc, info)
+
+
+def test_load_builds_an_acting_agent(tmp_path):
+    """ssoc.load's agent holds no replay buffer and no optimizer, from a run directory or a weights export."""
+    from ssoc.rundir import export_weights
+
+    run = ssoc.train("ssoc/Drift-v0", algo="sac", steps=60, out=tmp_path / "run", progress=False, frame_stack=0,
+                     **TINY)  # fmt: skip
+    for path in (run, export_weights(run)):
+        policy = ssoc.load(path)
+        agent = policy._agent(None)
+        assert agent.buffers() == {} and agent.optimizers() == {}
+        policy.close()

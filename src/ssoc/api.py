@@ -69,7 +69,7 @@ class Policy:
     def _load(self, deterministic: bool | None) -> tuple[Any, Any, tuple]:
         from ssoc.rundir import load_agent
 
-        cfg, agent, env = load_agent(self.path, self.device, eval_deterministic=deterministic)
+        cfg, agent, env = load_agent(self.path, self.device, eval_deterministic=deterministic, acting=True)
         spaces = (env.observation_space, env.action_space)
         env.close()
         agent.begin_episode(training=False)
@@ -117,7 +117,8 @@ class Policy:
 
 
 def load(path: str | Path, device: str | None = None) -> Policy:
-    """A trained agent from a run directory or a weights file (`ssoc export`), ready to ``predict``. Loading is as
+    """A trained agent from a run directory or a weights file (`ssoc export`), ready to ``predict``; it holds the
+    networks acting reads and nothing else (no replay buffers, no optimizers: it does not train on). Loading is as
     safe as the CLI's: weights only (``torch.load(weights_only=True)``, no code from the file runs), and a missing
     or foreign path raises a one-line :class:`ssoc.errors.UserError`.
 

@@ -465,7 +465,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
         raise UserError("--option-figures draws the run's last checkpoint (its options.json): drop --checkpoint best")
     deterministic = {"config": None, "mean": True, "sample": False}[args.actions]
     cfg, agent, env = load_agent(
-        args.run_dir, args.device, eval_deterministic=deterministic, checkpoint=args.checkpoint
+        args.run_dir, args.device, eval_deterministic=deterministic, checkpoint=args.checkpoint, acting=True
     )
     env.close()
     for flag, wanted in (("--option-figures", args.option_figures), ("--prefixes", args.prefixes)):
@@ -546,7 +546,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
             trainer.train()
         finally:
             trainer.close()
-    cfg, agent, env = load_agent(args.out)
+    cfg, agent, env = load_agent(args.out, acting=True)
     env.close()
     res = evaluate(agent, cfg, max(cfg.eval_episodes, 1), video=args.out / "eval.mp4")
     write_json_atomic(args.out / "eval.json", res)

@@ -196,7 +196,7 @@ def export_weights(run_dir: str | Path, out: str | Path | None = None, checkpoin
     and :func:`load_agent` take the file in place of a run directory, so the agent stays checkable after its
     machine is gone; it evaluates, it does not train on."""
     run_dir = Path(run_dir)
-    cfg, agent, env = load_agent(run_dir, checkpoint=checkpoint)
+    cfg, agent, env = load_agent(run_dir, checkpoint=checkpoint, acting=True)
     env.close()
     info = json.loads((run_dir / "config.json").read_text())
     state = {
@@ -222,12 +222,16 @@ def load_agent(
     device: str | None = None,
     eval_deterministic: bool | None = None,
     checkpoint: str = "last",
+    *,
+    acting: bool = False,
 ) -> tuple[RunConfig, Agent, gym.Env]:
     """Config, agent (weights from the run's checkpoint) and an environment, for evaluation.
 
     ``run_dir``: a run directory, or a weights-only file written by :func:`export_weights`.
     ``eval_deterministic`` replaces the run's rule for evaluation actions (policy mean vs. sampled).
-    ``checkpoint``: "last" (checkpoint.pt) or "best" (best.pt, kept by ``save_best``)."""
+    ``checkpoint``: "last" (checkpoint.pt) or "best" (best.pt, kept by ``save_best``).
+    ``acting``: build the agent for acting alone (its networks; no replay buffers, no optimizers: see
+    :func:`ssoc.agents.make_agent`), as ``ssoc eval`` and :func:`ssoc.load` do; it evaluates, it does not train."""
     run_dir = Path(run_dir)
     if checkpoint not in ("last", "best"):
         raise UserError(f"checkpoint {checkpoint!r}: choose last or best")
@@ -257,7 +261,7 @@ def load_agent(
         cfg.eval_deterministic = eval_deterministic
     setup_torch(cfg)
     env = make_env(cfg.env, cfg.frame_stack, cfg.env_kwargs)
-    agent = make_agent(cfg, env.observation_space, env.action_space)
+    agent = make_agent(cfg, env.observation_space, env.action_space, acting=acting)
     state = ck["agent"]
     if run_dir.is_file() and ck["format"] != "ssoc-weights-1":  # the networks acting does not read stay as built
         state = _overlay(_acting_only(agent.state_dict(), ()), state)  # the fresh agent, optimizers emptied

@@ -15,8 +15,9 @@ if TYPE_CHECKING:
 __all__ = ["make_agent"]
 
 
-def make_agent(cfg: RunConfig, observation_space: gym.Space, action_space: gym.Space) -> Agent:
-    """The agent named by ``cfg.algo`` for these spaces."""
+def make_agent(cfg: RunConfig, observation_space: gym.Space, action_space: gym.Space, *, acting: bool = False) -> Agent:
+    """The agent named by ``cfg.algo`` for these spaces. ``acting=True`` builds what acting reads alone: the
+    networks, without replay buffers and optimizers (:func:`ssoc.load`, ``ssoc eval``); it cannot train."""
     discrete = isinstance(action_space, gym.spaces.Discrete)
     if cfg.algo in ("sac", "sac-discrete"):
         from ssoc.agents.sac import SACAgent
@@ -37,19 +38,20 @@ def make_agent(cfg: RunConfig, observation_space: gym.Space, action_space: gym.S
             eval_deterministic=cfg.eval_deterministic,
             seed=cfg.seed,
             device=cfg.device,
+            acting=acting,
         )
     if cfg.algo == "ssoc":
         from ssoc.agents.ssoc import SSOCAgent
 
-        return SSOCAgent(observation_space, action_space, cfg)
+        return SSOCAgent(observation_space, action_space, cfg, acting=acting)
     if cfg.algo == "soc":
         from ssoc.agents.soc import SOCAgent
 
-        return SOCAgent(observation_space, action_space, cfg)
+        return SOCAgent(observation_space, action_space, cfg, acting=acting)
     if cfg.algo == "sac-her":
         from ssoc.agents.her import HERAgent
 
-        return HERAgent(observation_space, action_space, cfg)
+        return HERAgent(observation_space, action_space, cfg, acting=acting)
     from ssoc.config import ALGOS  # the names; config.py's rule refuses any other before this point
 
     raise UserError(f"unknown algorithm {cfg.algo!r}; known: {', '.join(ALGOS)}")

@@ -9,6 +9,12 @@ import torch
 
 from ssoc.replay import ReplayBuffer
 
+# what an agent built with acting=True (make_agent; ssoc.load, ssoc eval) answers to a training call
+ACTING_ONLY = (
+    "was built for acting only (ssoc.load, ssoc eval): no replay buffers, no optimizers; "
+    "build it with make_agent(..., acting=False) to train"
+)
+
 
 class Agent(Protocol):
     name: str

@@ -48,7 +48,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ssoc.agents.base import AgentBase
+from ssoc.agents.base import ACTING_ONLY, AgentBase
 from ssoc.agents.sac import SACLearner, batch_to_tensors
 from ssoc.config import RunConfig
 from ssoc.errors import UserError
@@ -192,17 +192,28 @@ class HERAgent(AgentBase):
         action_space: gym.Space,
         cfg: RunConfig,
         goal_spec: GoalSpec | None = None,
+        *,
+        acting: bool = False,
     ) -> None:
         self.cfg = cfg
         self.goal_spec = goal_spec or goal_spec_from_config(cfg, observation_space)
-        self.learner = SACLearner(observation_space, action_space, cfg.sac_config(), cfg.device)
+        self.learner = SACLearner(observation_space, action_space, cfg.sac_config(), cfg.device, acting=acting)
         self.action_space = action_space
         updates = math.ceil(max(cfg.steps - cfg.learning_starts, 1) / cfg.train_every) * cfg.gradient_steps
         self.per = PERConfig(
             alpha=cfg.her_per_alpha, beta0=cfg.her_per_beta0, beta_steps=max(updates, 1), eps=cfg.her_per_eps
         )
-        self.buffer = ReplayBuffer(
-            observation_space, action_space, cfg.buffer_size, tail=cfg.buffer_tail, prioritized=self.per, seed=cfg.seed
+        self.buffer = (
+            None
+            if acting
+            else ReplayBuffer(
+                observation_space,
+                action_space,
+                cfg.buffer_size,
+                tail=cfg.buffer_tail,
+                prioritized=self.per,
+                seed=cfg.seed,
+            )
         )
         self.rng = np.random.default_rng(cfg.seed)
         self.steps = 0
@@ -231,6 +242,8 @@ class HERAgent(AgentBase):
 
     # ------------------------------------------------------------------ learning
     def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> dict[str, float]:  # noqa: ANN001
+        if self.buffer is None:
+            raise RuntimeError(f"this SAC + HER agent {ACTING_ONLY}")
         achieved = self.goal_spec.achieved(info)
         self.episode.append(Step(obs, action, float(reward), next_obs, bool(terminated), bool(truncated), achieved))
         self.steps += 1
@@ -296,7 +309,7 @@ class HERAgent(AgentBase):
         self.episode = []
 
     def buffers(self) -> dict[str, ReplayBuffer]:
-        return {"replay": self.buffer}
+        return {} if self.buffer is None else {"replay": self.buffer}
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return self.learner.optimizers()

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ssoc.agents.base import AgentBase
+from ssoc.agents.base import ACTING_ONLY, AgentBase
 from ssoc.nets import (
     CategoricalPolicy,
     DiscreteQHead,
@@ -78,7 +78,11 @@ class SACLearner(nn.Module):
         action_space: gym.Space,
         cfg: SACConfig | None = None,
         device: str | torch.device = "cpu",
+        *,
+        acting: bool = False,
     ) -> None:
+        """``acting=True``: the networks alone, no optimizers (an agent built to act, :func:`ssoc.load`); its
+        :meth:`update` cannot run."""
         super().__init__()
         self.cfg = cfg = cfg or SACConfig()
         self.observation_space, self.action_space = observation_space, action_space
@@ -109,13 +113,17 @@ class SACLearner(nn.Module):
         self.log_alpha = nn.Parameter(torch.tensor(math.log(cfg.init_alpha)))
         self.to(self.device)
 
+        self.updates = 0
+        self.acting = acting
+        if acting:  # the first Adam of a process costs ~1.8 s of imports here: an acting agent skips it
+            self.critic_opt = self.actor_opt = self.alpha_opt = None
+            return
         actor_params = list(self.actor.parameters())
         if self.actor_encoder is not None:
             actor_params += list(self.actor_encoder.parameters())
         self.critic_opt = make_adam(list(self.encoder.parameters()) + list(self.critic.parameters()), lr=cfg.lr)
         self.actor_opt = make_adam(actor_params, lr=cfg.lr)
         self.alpha_opt = make_adam([self.log_alpha], lr=cfg.lr)
-        self.updates = 0
 
     @property
     def alpha(self) -> float:
@@ -217,6 +225,8 @@ class SACLearner(nn.Module):
         call that encodes the K + 1 distinct frames of (s, s') once. The target encoder has other weights and
         encodes s' on its own.
         """
+        if self.acting:
+            raise RuntimeError(f"SAC learner {ACTING_ONLY}")
         cfg = self.cfg
         obs, next_obs, act = batch["obs"], batch["next_obs"], batch["action"]
         r = batch["reward"] if reward is None else reward
@@ -285,6 +295,9 @@ class SACLearner(nn.Module):
         }
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        """The three optimizers by name; none for an acting learner."""
+        if self.acting:
+            return {}
         return {"critic_opt": self.critic_opt, "actor_opt": self.actor_opt, "alpha_opt": self.alpha_opt}
 
     def optim_state_dict(self) -> dict:
@@ -293,7 +306,7 @@ class SACLearner(nn.Module):
     def load_optim_state_dict(self, sd: dict) -> None:
         if not sd:  # a weights-only export (ssoc export): acting needs no optimizer
             return
-        for k, o in self.optimizers().items():
+        for k, o in self.optimizers().items():  # an acting learner has none: it keeps the count alone
             o.load_state_dict(sd[k])
         self.updates = int(sd["updates"])
 
@@ -319,10 +332,12 @@ class SACAgent(AgentBase):
         eval_deterministic: bool = True,
         seed: int = 0,
         device: str | torch.device = "cpu",
+        acting: bool = False,
     ) -> None:
-        self.learner = SACLearner(observation_space, action_space, cfg, device)
+        self.learner = SACLearner(observation_space, action_space, cfg, device, acting=acting)
         self.eval_deterministic = eval_deterministic
-        self.buffer = ReplayBuffer(observation_space, action_space, buffer_size, tail=buffer_tail, seed=seed)
+        self.buffer = None if acting else ReplayBuffer(observation_space, action_space, buffer_size, tail=buffer_tail,
+                                                       seed=seed)  # fmt: skip
         self.action_space = action_space
         self.learning_starts, self.train_every, self.gradient_steps = (
             learning_starts,
@@ -351,6 +366,8 @@ class SACAgent(AgentBase):
         return self.rng.uniform(sp.low, sp.high).astype(np.float32)
 
     def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> dict[str, float]:  # noqa: ANN001
+        if self.buffer is None:
+            raise RuntimeError(f"this SAC agent {ACTING_ONLY}")
         self.buffer.add(obs, action, reward, next_obs, terminated, truncated)
         self.steps += 1
         metrics: dict[str, float] = {}
@@ -384,7 +401,7 @@ class SACAgent(AgentBase):
         _set_rng_state(self.rng, sd["rng"])
 
     def buffers(self) -> dict[str, ReplayBuffer]:
-        return {"replay": self.buffer}
+        return {} if self.buffer is None else {"replay": self.buffer}
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return self.learner.optimizers()

@@ -92,7 +92,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from ssoc.agents.base import AgentBase
+from ssoc.agents.base import ACTING_ONLY, AgentBase
 from ssoc.agents.sac import SACConfig, SACLearner, batch_to_tensors, make_adam, polyak_update
 from ssoc.config import RunConfig
 from ssoc.nets import (
@@ -142,7 +142,9 @@ class SOCLearner(nn.Module):
         deliberation_cost: float = 0.0,
         option_value: OptionValue = "learned",
         device: str | torch.device = "cpu",
+        acting: bool = False,
     ) -> None:
+        """``acting=True``: the networks alone, no optimizers (:func:`ssoc.load`); :meth:`update` cannot run."""
         super().__init__()
         if n_options < 1:
             raise ValueError(f"SOC needs at least one option, got {n_options}")
@@ -191,6 +193,11 @@ class SOCLearner(nn.Module):
         self.value = DiscreteQHead(d, n, cfg.hidden) if self.learned else None
         self.target_value = copy.deepcopy(self.value).requires_grad_(False) if self.learned else None
         self.to(self.device)
+        self.updates = 0
+        self.acting = acting
+        if acting:
+            self.critic_opt = self.actor_opt = self.termination_opt = self.alpha_opt = self.value_opt = None
+            return
 
         def params(*modules: nn.Module | None) -> list[nn.Parameter]:
             return [p for m in modules if m is not None for p in m.parameters()]
@@ -200,7 +207,6 @@ class SOCLearner(nn.Module):
         self.termination_opt = make_adam(params(self.termination, self.termination_encoder), lr=cfg.lr)
         self.alpha_opt = make_adam([self.log_alpha], lr=cfg.lr)
         self.value_opt = make_adam(params(self.value), lr=cfg.lr) if self.learned else None
-        self.updates = 0
 
     @property
     def alpha(self) -> float:
@@ -354,6 +360,8 @@ class SOCLearner(nn.Module):
         """One gradient step for critics, actor, value head, termination and temperature on a tensor batch whose
         ``extras["option"]`` holds o_t. Everything at s' is computed first, with the networks as the step
         found them. Returns scalar metrics and the per-sample ``td_error``."""
+        if self.acting:
+            raise RuntimeError(f"SOC learner {ACTING_ONLY}")
         cfg = self.cfg
         obs, next_obs, act = batch["obs"], batch["next_obs"], batch["action"]
         r, done, w = batch["reward"], batch["terminated"], batch["weights"]
@@ -441,6 +449,9 @@ class SOCLearner(nn.Module):
         }
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
+        """The optimizers by name; none for an acting learner."""
+        if self.acting:
+            return {}
         opts = {
             "critic_opt": self.critic_opt,
             "actor_opt": self.actor_opt,
@@ -464,7 +475,9 @@ class SOCAgent(AgentBase):
 
     name = "soc"
 
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space, cfg: RunConfig) -> None:
+    def __init__(
+        self, observation_space: gym.Space, action_space: gym.Space, cfg: RunConfig, *, acting: bool = False
+    ) -> None:
         self.cfg = cfg
         self.observation_space, self.action_space = observation_space, action_space
         self.learner = SOCLearner(
@@ -477,10 +490,13 @@ class SOCAgent(AgentBase):
             deliberation_cost=cfg.soc_deliberation_cost,
             option_value=cfg.soc_option_value,
             device=cfg.device,
+            acting=acting,
         )
         self.n_options = cfg.max_options
-        self.buffer = ReplayBuffer(
-            observation_space, action_space, cfg.buffer_size, tail=cfg.buffer_tail, seed=cfg.seed
+        self.buffer = (
+            None
+            if acting
+            else ReplayBuffer(observation_space, action_space, cfg.buffer_size, tail=cfg.buffer_tail, seed=cfg.seed)
         )
         self.rng = np.random.default_rng(cfg.seed + 11)  # random warm-up actions
         self.steps = 0
@@ -545,6 +561,8 @@ class SOCAgent(AgentBase):
 
     # ------------------------------------------------------------------ learning
     def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> dict[str, float]:  # noqa: ANN001
+        if self.buffer is None:
+            raise RuntimeError(f"this SOC agent {ACTING_ONLY}")
         self.buffer.add(obs, action, reward, next_obs, terminated, truncated, {OPTION_KEY: float(self.option)})
         self.steps += 1
         metrics: dict[str, float] = {"option_termination": float(self._terminated)}
@@ -606,7 +624,7 @@ class SOCAgent(AgentBase):
         self.rng.bit_generator.state = json.loads(sd["rng"])
 
     def buffers(self) -> dict[str, ReplayBuffer]:
-        return {"replay": self.buffer}
+        return {} if self.buffer is None else {"replay": self.buffer}
 
     def optimizers(self) -> dict[str, torch.optim.Optimizer]:
         return self.learner.optimizers()

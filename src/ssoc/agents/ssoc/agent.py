@@ -57,7 +57,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ssoc.agents.base import AgentBase
+from ssoc.agents.base import ACTING_ONLY, AgentBase
 from ssoc.agents.sac import SACLearner, batch_to_tensors, make_adam, polyak_update
 from ssoc.agents.ssoc import extensions
 from ssoc.agents.ssoc.checkpoint import SSOCCheckpoint
@@ -86,9 +86,12 @@ class SSOCAgent(AgentBase, BCERefit, SSOCCheckpoint):
 
     name = "ssoc"
 
-    def __init__(self, observation_space: gym.Space, action_space: gym.Space, cfg: RunConfig) -> None:
+    def __init__(
+        self, observation_space: gym.Space, action_space: gym.Space, cfg: RunConfig, *, acting: bool = False
+    ) -> None:
         if cfg.max_options < 1:
             raise ValueError("max_options must be >= 1")
+        self.acting = acting  # networks alone: no replay buffers, no optimizers (make_agent)
         self.observation_space, self.action_space = observation_space, action_space
         self.discrete = isinstance(action_space, gym.spaces.Discrete)
         self.set_config(cfg)
@@ -159,12 +162,14 @@ class SSOCAgent(AgentBase, BCERefit, SSOCCheckpoint):
         return self.options[-1]
 
     def _make_option(self) -> Option:
-        learner = SACLearner(self.observation_space, self.action_space, self.cfg.sac_config(), self.device)
+        learner = SACLearner(self.observation_space, self.action_space, self.cfg.sac_config(), self.device,
+                             acting=self.acting)  # fmt: skip
         shared = learner.encoder if self.cfg.beta_encoder == "critic" else None
         beta = TerminationNet(self.observation_space, self.action_space, self.cfg, shared).to(self.device)
         # a polyak copy of beta; on the critic encoder, it reads the critic's target encoder
         beta_target = copy.deepcopy(beta, {id(learner.encoder): learner.target_encoder}).requires_grad_(False)
-        return Option(learner, beta, beta_target, make_adam(beta.parameters(), lr=self.cfg.lr))
+        beta_opt = None if self.acting else make_adam(beta.parameters(), lr=self.cfg.lr)
+        return Option(learner, beta, beta_target, beta_opt)
 
     def _make_buffers(self) -> None:
         """Algorithm 1: "Initialize replay buffer R" for every new option. ``buffer`` holds the new option's own
@@ -180,6 +185,9 @@ class SSOCAgent(AgentBase, BCERefit, SSOCCheckpoint):
                 seed=self.cfg.seed + 1000 * self.k + offset,
             )
 
+        if self.acting:
+            self.buffer = self.beta_buffer = None
+            return
         self.buffer = make(0)
         self.beta_buffer = make(1) if (self.k > 1 and self.cfg.beta_td_on_all_steps) else None
 
@@ -347,6 +355,8 @@ class SSOCAgent(AgentBase, BCERefit, SSOCCheckpoint):
 
     # ------------------------------------------------------------------ Algorithm 1: learning (protocol)
     def observe(self, obs, action, reward, next_obs, terminated, truncated, info) -> dict[str, float]:  # noqa: ANN001
+        if self.acting:
+            raise RuntimeError(f"this SSOC agent {ACTING_ONLY}")
         cfg = self.cfg
         d = self._last_decision
         self.option_steps += 1

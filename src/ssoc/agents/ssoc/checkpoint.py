@@ -43,7 +43,9 @@ class SSOCCheckpoint:
             "beta": o.beta.state_dict(),
             "beta_target": o.beta_target.state_dict(),
             # a frozen option's beta steps on only with earlier_beta_td
-            "beta_opt": {} if o.frozen and not self.cfg.earlier_beta_td else o.beta_opt.state_dict(),
+            "beta_opt": {}
+            if o.beta_opt is None or (o.frozen and not self.cfg.earlier_beta_td)
+            else o.beta_opt.state_dict(),
             "frozen": o.frozen,
             "stats": json.dumps(o.stats),
         }
@@ -61,10 +63,10 @@ class SSOCCheckpoint:
                 opt.learner.load_optim_state_dict(o["optim"])
             opt.beta.load_state_dict(o["beta"])
             opt.beta_target.load_state_dict(o["beta_target"])
-            if o["beta_opt"]:
+            if o["beta_opt"] and opt.beta_opt is not None:  # an acting agent has none
                 opt.beta_opt.load_state_dict(o["beta_opt"])
             opt.stats = json.loads(o["stats"])
-            if "anchor_labels" in o:  # empty here; the trainer fills it via buffers()
+            if "anchor_labels" in o and not self.acting:  # empty here; the trainer fills it via buffers()
                 opt.anchor_labels = o["anchor_labels"].numpy().astype(np.float32)
                 frames = int(o["anchor_frame_capacity"])
                 opt.anchor = ReplayBuffer(self.observation_space, self.action_space, len(opt.anchor_labels),
@@ -91,7 +93,7 @@ class SSOCCheckpoint:
         self._make_buffers()  # the buffers of the option in training; the trainer restores them via buffers()
 
     def buffers(self) -> dict[str, ReplayBuffer]:
-        out = {"replay": self.buffer}
+        out = {} if self.buffer is None else {"replay": self.buffer}  # None: built for acting
         if self.beta_buffer is not None:
             out["beta_replay"] = self.beta_buffer
         for i, o in enumerate(self.options, start=1):
@@ -104,5 +106,6 @@ class SSOCCheckpoint:
         out: dict[str, torch.optim.Optimizer] = {}
         for i, o in enumerate(self.options, start=1):
             out.update({f"option{i}.{name}": opt for name, opt in o.learner.optimizers().items()})
-            out[f"option{i}.beta_opt"] = o.beta_opt
+            if o.beta_opt is not None:
+                out[f"option{i}.beta_opt"] = o.beta_opt
         return out

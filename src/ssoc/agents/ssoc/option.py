@@ -20,7 +20,7 @@ class Option:
     learner: SACLearner
     beta: TerminationNet
     beta_target: TerminationNet
-    beta_opt: torch.optim.Optimizer
+    beta_opt: torch.optim.Optimizer | None  # None in an agent built for acting alone
     frozen: bool = False
     stats: dict[str, Any] = field(default_factory=dict)
     # earlier_beta_anchor: buffer D of beta_{1..i} (labelled rollouts of options 1..i) and its labels
