@@ -20,7 +20,7 @@ $(PY):
 
 $(STAMP): $(PY) pyproject.toml
 	$(PY) -m pip install -q "$(TORCH_PIN)"
-	$(PY) -m pip install -q -e ".[dev,atari,ray]" "$(TORCH_PIN)"
+	$(PY) -m pip install -q -e ".[dev,atari,ray,mujoco]" "$(TORCH_PIN)"
 	touch $(STAMP)
 
 $(DT_STAMP): pyproject.toml

@@ -232,3 +232,40 @@ def test_crop_values_and_composition() -> None:
     assert stacked.observation_space.contains(obs)
     with pytest.raises(ValueError, match="empty"):
         Crop(PatternEnv("rgb"), rows=(3, 3))
+
+
+@pytest.mark.parametrize("env_id", ["ssoc/SurvivalCartPole-v0", "ssoc/SurvivalHopper-v0", "ssoc/SurvivalWalker2d-v0"])
+def test_the_survival_suite_has_the_papers_reward_and_the_tasks_time_limit(env_id):
+    """0 on every step, -1 on the fall that ends a random episode; the wrapped task's own limit and reward kept."""
+    from ssoc.envs.survival import SURVIVAL_IDS
+
+    base, limit = SURVIVAL_IDS[env_id]
+    if base != "CartPole-v1":
+        pytest.importorskip("mujoco")
+    env = gym.make(env_id)
+    assert env.spec.max_episode_steps == limit
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    rewards, env_rewards = [], []
+    while True:
+        _, r, terminated, truncated, info = env.step(env.action_space.sample())
+        rewards.append(r)
+        env_rewards.append(info["env_reward"])
+        if terminated or truncated:
+            break
+    assert terminated and not truncated  # random actions fall long before the limit
+    assert rewards[:-1] == [0.0] * (len(rewards) - 1) and rewards[-1] == -1.0
+    assert any(x != 0.0 for x in env_rewards)  # the task's reward travels in info
+    env.close()
+
+
+def test_a_survival_task_without_its_extra_names_the_install(monkeypatch):
+    from ssoc.envs import survival
+    from ssoc.envs.external import MissingExtraError
+
+    def missing(*args, **kwargs):  # noqa: ANN002, ANN003
+        raise gym.error.DependencyNotInstalled("mujoco is not installed")
+
+    monkeypatch.setattr(survival.gym, "make", missing)
+    with pytest.raises(MissingExtraError, match=r"Hopper-v5 needs MuJoCo.*\[mujoco\]"):
+        survival.make_survival("Hopper-v5")

@@ -14,6 +14,9 @@ rendering; see ``docs/corridor.md``): ``ssoc/CorridorRays-v0``, ``ssoc/CorridorC
 "rays"}`` on any image id gives the same env.
 
 All have a 1000-step time limit (``gymnasium.make(id, max_episode_steps=N)`` changes it).
+
+The survival suite (:mod:`ssoc.envs.survival`): ``ssoc/SurvivalHopper-v0``, ``ssoc/SurvivalWalker2d-v0`` (extra
+``mujoco``) and ``ssoc/SurvivalCartPole-v0``, standard tasks with the paper's reward (-1 at the fall).
 """
 
 from gymnasium.envs.registration import register, registry
@@ -41,6 +44,7 @@ for _id, _entry in CORRIDOR_RAYS_IDS.items():
         register(id=_id, entry_point=_entry, max_episode_steps=MAX_EPISODE_STEPS, kwargs={"observation": "rays"})
 
 from ssoc.envs import external as external  # noqa: E402,F401  (River Raid, Duckietown: optional extras)
+from ssoc.envs import survival as survival  # noqa: E402,F401  (Hopper, Walker2d, CartPole with -1 at the fall)
 
 if "ssoc/Drift-v0" not in registry:  # a tiny vector env for quick checks of option learners
     register(id="ssoc/Drift-v0", entry_point="ssoc.envs.toy:DriftEnv")
