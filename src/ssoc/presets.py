@@ -61,10 +61,9 @@ _CORRIDOR_RAYS_RANDOM: dict[str, Any] = {
 _COMPOSING: dict[str, Any] = {"refit_first_beta": True, "bce_rollout_transitions": 5000}
 # Beyond the paper (notebook, rays, "Which classifier costs the length"): the buffer D above with 2000 BCE steps, and
 # the earlier nested betas keep learning the states the later options bring (earlier_beta_td, refit_earlier_betas). On
-# the rays random mazes, run to completion, the options then added up in the 13 seeds that can show it (5 of them fresh
-# seeds, run after the rule for the last option's refit was fixed). Since the eleventh session with the paired check of
-# each earlier-betas refit on 10 held-out starts (refit_check_episodes): on pixels (seed 1) an unchecked refit after
-# option 2 undid what options 1..2 had learned.
+# the rays random mazes, run to completion, the options then added up in the 13 seeds that can show it. With the paired
+# check of each earlier-betas refit on 10 held-out starts (refit_check_episodes): on pixels (seed 1) an unchecked refit
+# after option 2 undid what options 1..2 had learned.
 _EARLIER_BETAS: dict[str, Any] = {
     **_COMPOSING,
     "bce_steps": 2000,
@@ -77,9 +76,9 @@ _EARLIER_BETAS: dict[str, Any] = {
 # starved option 2 (beta_1 fell below the threshold on option 1's own crashes); with the anchor it did not. On the rays
 # mazes it passed 12 of 14 seeds, but drove fewer mazes to the end than the recipe without it (8 seeds). Both corridor
 # versions use the paper's stop rule alone (alpha_min; no option step budget), an option with no update ended after 200k
-# steps of its phase. Since the sixteenth session each earlier beta's refit is checked on its own (refit_check_scope
-# per_level): on pixel seed 1 the refit of beta_{1..2} after option 3 lengthened the episodes and beta_1's shortened
-# them, and the check of both together undid both (notebook, pixels, sixteenth session).
+# steps of its phase. Each earlier beta's refit is checked on its own (refit_check_scope per_level): on pixel seed 1
+# the refit of beta_{1..2} after option 3 lengthened the episodes and beta_1's shortened them, and the check of both
+# together undid both (notebook, pixels).
 _ANCHORED: dict[str, Any] = {
     **_EARLIER_BETAS,
     "earlier_beta_anchor": 1.0,
