@@ -59,7 +59,6 @@ _RAM_BUDGET = (
     "30k decides nothing; 100k is a first guess that the first SAC seed checks (far below the 27k-step time limit)"
 )
 _DT_OBS = "Duckietown lane state (pose, speed, turn rate, curvature ahead; no rendering)"
-_UNCALIBRATED = "not calibrated yet: the first SAC seed at this budget says whether it is below its ceiling"
 _COLOUR_BUDGET = (
     "SAC seed 0 (calibration, 30k steps, 20 random colour mazes every 2k): success 0.05-0.45 from 4k to 30k with no "
     "trend, so the arms are below the ceiling at 30k"
@@ -71,6 +70,11 @@ _ARROW_BUDGET = (
 _DT_BUDGET = (
     "SAC seed 0 (calibration, 50k steps): evaluations at random steering's ~67 steps to 20k, then 249-273 at 26k-30k, "
     "1278 at 35k and 41k, 299 at 46k (the limit is 1500): learning starts after 20k and is below the ceiling at 40k"
+)
+_DT_INSTR_BUDGET = (
+    "SAC seed 0 (calibration, 60k steps, 20 starts every 5k): success 0 to 20k, 0.35, 0.35, 0.25 at 25k-36k, 0 at 41k, "
+    "0.35 at 46k, 0 at 51k, 0.25 at 56k, 0 at 60k (a third is what driving to one goal gives): below the ceiling "
+    "and unstable; 40k as the lane-state figures"
 )
 _INSTRUCTION_BUDGET = (
     "on this maze at 100k steps no final policy of 5 seeds per arm followed the instruction (results.md): both "
@@ -220,13 +224,13 @@ CAMPAIGN: list[Experiment] = [
         "Fig. Duckie_Instr_Result",
         "SSOC reaches the instructed goal among three in Duckietown",
         (Arm("ssoc", "ssoc", "duckietown-arrows-state"), Arm("sac", "sac", "duckietown-arrows-state-sac")),
-        100_000,
+        40_000,
         metric="eval_return",
         extra_metrics=("eval_success_rate",),
         label="Duckie_Instr_Result",
         observation=_DT_OBS + " + the goal one-hot",
         verdict_metric="eval_return",
-        budget_reason=_UNCALIBRATED,
+        budget_reason=_DT_INSTR_BUDGET,
     ),
 ]
 
