@@ -49,7 +49,7 @@ def test_beta_trace_reports_every_step_of_every_episode(tmp_path):
     t.train()
     t.close()
     out = tmp_path / "trace.json"
-    script = ROOT / "benchmarks" / "ssoc_beta_trace.py"
+    script = ROOT / "benchmarks" / "research" / "ssoc_beta_trace.py"
     res = subprocess.run(
         [sys.executable, str(script), str(tmp_path / "run"), "--episodes", "3", "--json", str(out)],
         capture_output=True, text=True, timeout=300,
@@ -99,12 +99,13 @@ def test_option_prefixes_with_jittered_starts_and_plain_paths(tmp_path):
         bad = subprocess.run([sys.executable, str(script), str(tmp_path / "run"), "--oracle-levels", levels],
                              capture_output=True, text=True, timeout=300)  # fmt: skip
         assert bad.returncode == 2 and msg in bad.stderr and bad.stderr.count("\n") == 1, bad.stderr
-    sweep = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "corridor_sweep_table.py"), str(tmp_path / "no")],
+    table = ROOT / "benchmarks" / "research" / "corridor_sweep_table.py"
+    sweep = subprocess.run([sys.executable, str(table), str(tmp_path / "no")],
                            capture_output=True, text=True, timeout=60)  # fmt: skip
     assert sweep.returncode == 2 and sweep.stdout == "" and "no such sweep root" in sweep.stderr
     out = tmp_path / "rounding.json"
     res = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "ssoc_rounding_sensitivity.py"), str(tmp_path / "run"),
+        [sys.executable, str(ROOT / "benchmarks" / "research" / "ssoc_rounding_sensitivity.py"), str(tmp_path / "run"),
          "--episodes", "2", "--json", str(out)],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
@@ -143,7 +144,7 @@ def _sac_run(run: Path, steps: int, target: int, wins: int, wins_jitter: int, tr
 def test_equal_steps_table_counts_seeds_reaching_the_end(tmp_path):
     """Hand-made files: SSOC's full set reaches the end from 2/4 fixed and 1/4 jittered starts, SAC from 1/4 and 3/4.
     With the default rule (at least half the starts) SSOC counts by fixed starts only, SAC by jittered only."""
-    script = ROOT / "benchmarks" / "equal_steps_table.py"
+    script = ROOT / "benchmarks" / "research" / "equal_steps_table.py"
     fixed = _prefix_file(tmp_path / "s" / "fixed.json", [[10, 12, 9, 11], [400, 20, 400, 30]], [0, 2], 0.0)
     (tmp_path / "s" / "summary.json").write_text(json.dumps({"steps": 5000}))
     jit = _prefix_file(tmp_path / "s" / "jit.json", [[10, 12, 9, 11], [400, 20, 25, 30]], [0, 1], 3.0)
@@ -239,7 +240,7 @@ def test_rate_and_rounding_scripts_refuse_bad_input_with_code_2(tmp_path):
     t.train()
     t.close()
     rate = ROOT / "benchmarks" / "bench_training_rate.py"
-    rounding = ROOT / "benchmarks" / "ssoc_rounding_sensitivity.py"
+    rounding = ROOT / "benchmarks" / "research" / "ssoc_rounding_sensitivity.py"
     cases = [
         ([str(rate), "--preset", "no-such-preset"], "unknown preset 'no-such-preset'"),
         ([str(rate), "--preset", "corridor-rays", "--set", "bogus=1"], "unknown config field(s): bogus"),
@@ -308,9 +309,11 @@ def test_same_run_check_tells_a_rerun_from_another_seed(tmp_path):
     assert res.returncode == 2 and res.stderr.count("\n") == 1 and "no episodes.csv" in res.stderr
 
 
-def test_every_benchmark_script_imports():
-    """Each benchmarks/*.py loads (its imports resolve against today's package: a moved name breaks it here, not
-    when someone next runs it). Scripts for the peer libraries (SB3, SBX) are left out: they run in their own venvs."""
+@pytest.mark.parametrize("folder", ["benchmarks", "benchmarks/research"])
+def test_every_benchmark_script_imports(folder):
+    """Each benchmarks/*.py and benchmarks/research/*.py loads (its imports resolve against today's package: a
+    moved name breaks it here, not when someone next runs it). Scripts for the peer libraries (SB3, SBX) are left
+    out: they run in their own venvs."""
     code = """
 import importlib.util, pathlib, sys
 sys.path.insert(0, sys.argv[1])  # as when a script runs: its folder first (scripts import their siblings)
@@ -326,6 +329,6 @@ for path in sorted(pathlib.Path(sys.argv[1]).glob("*.py")):
         bad.append(f"{path.name}: {type(e).__name__}: {e}")
 print("\\n".join(bad))
 """
-    out = subprocess.run([sys.executable, "-c", code, str(ROOT / "benchmarks")], capture_output=True, text=True)
+    out = subprocess.run([sys.executable, "-c", code, str(ROOT / folder)], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "", out.stdout

@@ -8,7 +8,7 @@ Each ``--row`` names one seed: SSOC's option-prefix JSON for fixed starts, the s
 a SAC run that has not reached its budget (``agent_finished`` aside, ``steps`` below the config's) is refused, so an
 in-progress run is never compared as if it were final.
 
-    .venv/bin/python benchmarks/equal_steps_table.py \
+    .venv/bin/python benchmarks/research/equal_steps_table.py \
         --row docs/evidence/pixel-composition/anchored-seed0/prefixes-b.json \
               docs/evidence/pixel-composition/anchored-seed0/prefixes-b-jitter3.json runs/pixels/sac/seed0 \
         --row ... [--jitter 3] [--allow-unfinished]

@@ -3,8 +3,8 @@
 # `corridor-rays-random-anchored` per seed and gamma_beta, one torch thread each, then the option-prefix table
 # (20 starts, policy mean) of every run, and one summary table over them. Finished runs are skipped, so an
 # interrupted call continues where it stopped. 4-10 min per run on one core here.
-# Usage: benchmarks/rays_gamma_beta_seeds.sh [OUT_DIR] [SEEDS] [GAMMA_BETAS]
-#   e.g. benchmarks/rays_gamma_beta_seeds.sh runs/comp/replicate-gb "23 24 25 26 27 28" "0.95 0.97"
+# Usage: benchmarks/research/rays_gamma_beta_seeds.sh [OUT_DIR] [SEEDS] [GAMMA_BETAS]
+#   e.g. benchmarks/research/rays_gamma_beta_seeds.sh runs/comp/replicate-gb "23 24 25 26 27 28" "0.95 0.97"
 set -euo pipefail
 out=${1:-runs/comp/replicate-gb}
 seeds=${2:-"23 24 25 26 27 28"}
@@ -23,4 +23,4 @@ for seed in $seeds; do
     files+=("$json")
   done
 done
-$py benchmarks/option_prefix_summary.py "${files[@]}" --actions mean
+$py benchmarks/research/option_prefix_summary.py "${files[@]}" --actions mean

@@ -4,7 +4,7 @@ share of evaluation steps each option acted, and beta_{1..k}'s balanced held-out
 (after its BCE refit where there was one), one per finished option. On goal tasks the success column also
 gives the successes per goal.
 
-    .venv/bin/python benchmarks/corridor_sweep_table.py runs/corridor-sweep [more sweep roots] [--late-from STEP]
+    .venv/bin/python benchmarks/research/corridor_sweep_table.py runs/corridor-sweep [more roots] [--late-from STEP]
 
 With ``--late-from STEP`` a last column gives the mean evaluation length over the evaluations at or after STEP
 (the curves are not monotone, so one final evaluation can mislead).

@@ -5,7 +5,7 @@ nested beta's AUC against the oracle. ``--switches``: instead, the oracle at the
 ``--switch-episodes``): the fraction of hand-backs to options 1 and 2, of their other steps and of hand-overs to
 option 3 that fail in truth, and the option acting at the end of each failed episode.
 
-    .venv/bin/python benchmarks/option_prefix_summary.py docs/evidence/rays-composition/*.json [--actions mean]
+    .venv/bin/python benchmarks/research/option_prefix_summary.py docs/evidence/rays-composition/*.json [--actions mean]
         [--switches]
 """
 

@@ -14,7 +14,7 @@ On an environment whose episodes are a deterministic function of the actions (th
 starts), differences of 1e-7 can change whole episodes; ``ssoc_option_prefixes.py --start-jitter`` measures on
 distinct starts instead.
 
-    .venv/bin/python benchmarks/ssoc_rounding_sensitivity.py RUN [--episodes 8] [--json out.json]
+    .venv/bin/python benchmarks/research/ssoc_rounding_sensitivity.py RUN [--episodes 8] [--json out.json]
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ no later option is asked. An episode that fails should end in a stretch where it
 those are the states the next option is handed in training (Algorithm 1). Prints one line per episode: length,
 how it ended, the largest probability and the last steps' probabilities.
 
-    python benchmarks/ssoc_beta_trace.py RUN [--level 1] [--episodes 6] [--last 16] [--json OUT]
+    python benchmarks/research/ssoc_beta_trace.py RUN [--level 1] [--episodes 6] [--last 16] [--json OUT]
 """
 
 from __future__ import annotations
