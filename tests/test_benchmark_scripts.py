@@ -332,3 +332,25 @@ print("\\n".join(bad))
     out = subprocess.run([sys.executable, "-c", code, str(ROOT / folder)], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "", out.stdout
+
+
+def test_suite_table_reads_each_arms_final_lengths(tmp_path):
+    """benchmarks/suite_table.py: per task the arms' mean final length over their finished seeds, each SSOC's ratio
+    to SAC; a folder without runs is one line and exit code 2."""
+    lengths = {"sac": [100.0, 300.0], "ssoc": [90.0, 270.0, 60.0], "ssoc-plateau": [200.0]}
+    for arm, xs in lengths.items():
+        for seed, x in enumerate(xs):
+            d = tmp_path / "suite-hopper" / arm / f"seed{seed}"
+            d.mkdir(parents=True)
+            (d / "summary.json").write_text(json.dumps({"final_eval": {"length_mean": x}}))
+    (tmp_path / "suite-hopper" / "ssoc" / "seed9").mkdir()  # unfinished: no summary
+    script = ROOT / "benchmarks" / "suite_table.py"
+    argv = [sys.executable, str(script), str(tmp_path / "suite-hopper"), "--json", str(tmp_path / "t.json")]
+    res = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert "| hopper | 200.0 | 140.0 (0.70x) | 200.0 (1.00x) | 2 / 3 / 1 |" in res.stdout
+    row = json.loads((tmp_path / "t.json").read_text())[0]
+    assert row["ssoc"]["per_seed"] == [90.0, 270.0, 60.0] and row["ssoc-plateau"]["vs_sac"] == 1.0
+    (tmp_path / "empty").mkdir()
+    bad = subprocess.run([sys.executable, str(script), str(tmp_path / "empty")], capture_output=True, text=True)
+    assert bad.returncode == 2 and "no finished run" in bad.stderr and bad.stderr.count("\n") == 1
