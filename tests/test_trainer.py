@@ -833,3 +833,35 @@ def test_a_branch_that_reruns_an_options_end_drops_a_best_pt_made_after_that_end
     branch.close()
     assert "came from training after the checkpoint at step 400" in capsys.readouterr().err
     assert not (tmp_path / "run" / "best.pt").exists() and branch.best_score == earlier["score"] - 1
+
+
+def test_a_run_records_the_commit_of_the_code_its_process_loaded(tmp_path, monkeypatch):
+    """git_commit is asked once per process (ssoc.runinfo.loaded_commit): a run trained after the checkout moved on
+    records the commit its modules came from, not the checkout's new one."""
+    from ssoc import runinfo
+
+    monkeypatch.setattr(runinfo, "_LOADED", {})
+    monkeypatch.setattr(runinfo, "git_commit", lambda path=None: "aaaa")
+    run(tmp_path, "first")
+    monkeypatch.setattr(runinfo, "git_commit", lambda path=None: "bbbb")  # a commit made meanwhile
+    run(tmp_path, "second")
+    for name in ("first", "second"):
+        assert json.loads((tmp_path / name / "config.json").read_text())["git_commit"] == "aaaa"
+
+
+def test_a_one_job_sweep_imports_every_training_module_before_its_first_run():
+    """ssoc.agents.import_all, which a one-job sweep calls first: every module a later run would import on demand is
+    loaded, so an edit of the tree during the sweep cannot reach a run half-way (in a fresh interpreter)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, ssoc.agents as a\n"
+        "names = ('ssoc.agents.ssoc', 'ssoc.agents.soc', 'ssoc.agents.her', 'ssoc.agents.sac', 'ssoc.oracle')\n"
+        "before = [n for n in names if n in sys.modules]\n"
+        "a.import_all()\n"
+        "print(before, [n for n in names if n not in sys.modules])\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[] []"  # none loaded by importing the package, all by import_all

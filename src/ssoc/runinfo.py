@@ -31,6 +31,20 @@ def git_commit(path: str | Path | None = None) -> str | None:
     return sha + ("-dirty" if dirty else "")
 
 
+_LOADED: dict[str, str | None] = {}
+
+
+def loaded_commit() -> str | None:
+    """The commit of the code this process runs: :func:`git_commit` as of its first call in the process, the same
+    on every later call even if the checkout has changed since. A process that trains several runs (``ssoc
+    reproduce`` or ``ssoc sweep`` with one job, a notebook) keeps running the modules it imported, so a later
+    commit would misname them; sweeps import every agent module before their first run
+    (:func:`ssoc.agents.import_all`) and call this at the same moment."""
+    if "commit" not in _LOADED:
+        _LOADED["commit"] = git_commit()
+    return _LOADED["commit"]
+
+
 def versions() -> dict[str, str]:
     out = {"python": sys.version.split()[0], "platform": platform.platform()}
     for pkg in ("ssoc", "torch", "gymnasium", "numpy", "panda3d", "ale-py"):
@@ -44,7 +58,7 @@ def versions() -> dict[str, str]:
 def run_info() -> dict:
     return {
         "versions": versions(),
-        "git_commit": git_commit(),
+        "git_commit": loaded_commit(),
         "command": sys.argv,
         "host": platform.node(),
         "malloc": allocator_state(),  # ssoc.allocator: "tuned" unless turned off

@@ -12,7 +12,22 @@ if TYPE_CHECKING:
     from ssoc.agents.base import Agent
     from ssoc.config import RunConfig
 
-__all__ = ["make_agent"]
+__all__ = ["import_all", "make_agent"]
+
+# every module a training run may import after it started (make_agent imports the algorithm's on demand)
+TRAINING_MODULES = ("ssoc.agents.sac", "ssoc.agents.soc", "ssoc.agents.her", "ssoc.agents.ssoc", "ssoc.oracle",
+                    "ssoc.trainer")  # fmt: skip
+
+
+def import_all() -> None:
+    """Import every algorithm's module (and the trainer and the oracle) now. A process that trains run after run
+    (``ssoc reproduce`` / ``ssoc sweep`` with one job) then runs each with the code it started with, whatever
+    happens to the source tree meanwhile: without it, a module first imported by a later run is read from the tree
+    as it is then, and can clash with the ones imported before (a name it imports that the loaded module lacks)."""
+    import importlib
+
+    for name in TRAINING_MODULES:
+        importlib.import_module(name)
 
 
 def make_agent(cfg: RunConfig, observation_space: gym.Space, action_space: gym.Space, *, acting: bool = False) -> Agent:

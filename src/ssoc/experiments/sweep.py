@@ -179,11 +179,18 @@ def _with_threads(spec: RunSpec, threads: int) -> RunSpec:
 
 def _execute_local(specs: list[RunSpec], jobs: int) -> list[dict[str, Any]]:
     jobs = max(1, min(jobs, len(specs)))
-    if jobs == 1:
+    if jobs == 1:  # in this process, one run after another: every run with the code the sweep started with
+        from ssoc.agents import import_all
+        from ssoc.runinfo import loaded_commit
+
+        import_all()
+        loaded_commit()  # the commit those modules came from, recorded by every run of the sweep
         threads = max(1, os.cpu_count() or 1)
         return [run_one(_with_threads(s, threads)) for s in specs]
     results: dict[int, dict] = {}
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+    # one fresh worker per run (max_tasks_per_child=1): each run imports the tree once and records its commit
+    pool_kw = {"max_workers": jobs, "mp_context": mp.get_context("spawn"), "max_tasks_per_child": 1}
+    with ProcessPoolExecutor(**pool_kw) as pool:
         futures = {pool.submit(run_one, _with_threads(s, 1)): i for i, s in enumerate(specs)}
         for fut in as_completed(futures):
             results[futures[fut]] = fut.result()
