@@ -175,19 +175,22 @@ def test_sweep_checks_runs_in_place_by_what_their_algorithm_reads(tmp_path):
 
 def test_a_sweep_may_turn_save_best_on_for_a_run_it_resumes(tmp_path):
     """save_best and best_metric change nothing learned or reported: a run in place made without them is the
-    sweep's, and a sweep that asks for them gives them to the run it resumes."""
+    sweep's, and a sweep that asks for them gives them to the run it resumes; so does its thread count (a run
+    started with every core resumes with one beside other work)."""
     from ssoc.presets import build_config
     from ssoc.trainer import Trainer
 
     run = plan_sweep(arms()[:1], [0], tmp_path)[0].run_dir
-    t = Trainer(build_config(None, {**TINY, "algo": "sac", "seed": 0, "eval_every": 30}), run, progress=False)
+    cfg = build_config(None, {**TINY, "algo": "sac", "seed": 0, "eval_every": 30, "threads": 2})
+    t = Trainer(cfg, run, progress=False)
     t.train(stop_after=90)
     t.close()
     arm = [Arm("sac", "sac", None, {**TINY, "eval_every": 30})]
-    specs = plan_sweep(arm, [0], tmp_path, {"save_best": True, "best_metric": "length"})
+    specs = plan_sweep(arm, [0], tmp_path, {"save_best": True, "best_metric": "length", "threads": 1})
     (result,) = execute(specs, "local")
     assert result["state"] == "resumed" and result["steps"] == 120
     info = json.loads((run / "best.json").read_text())
     assert info["metric"] == "length" and info["step"] > 40
     stored = json.loads((run / "config.json").read_text())
     assert stored["config"]["save_best"] is True and stored["resumes"][-1]["changed"]["save_best"]["to"] is True
+    assert stored["config"]["threads"] == 1 and stored["resumes"][-1]["changed"]["threads"] == {"from": 2, "to": 1}

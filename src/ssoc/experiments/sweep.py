@@ -135,8 +135,10 @@ def plan_sweep(
 # sweep resumes it) and settings that change neither what is learned nor what is reported.
 SWEEP_FREE_FIELDS = ("steps", "device", "threads", "eval_every", "checkpoint_every", "log_every", "video_fps",
                      "option_end_checkpoints", "save_best", "best_metric")  # fmt: skip
-# Of those, what a sweep's --set also gives a run it resumes (the others keep the run's own values)
-RESUMED_WITH = ("save_best", "best_metric")
+# Of those, what a sweep also gives a run it resumes (the others keep the run's own values): threads too, which
+# every sweep sets (1 per run beside others, every core with --jobs 1; --set threads=N), so a run started alone
+# does not resume with every core beside another run
+RESUMED_WITH = ("save_best", "best_metric", "threads")
 
 
 def check_existing_run(run_dir: Path, cfg: Any) -> None:
