@@ -112,15 +112,28 @@ PAPER_LABELS = {"navigation_3", "navigation_4", "duckie_results", "policy_4", "a
 
 
 def test_every_paper_experiment_is_defined():
-    paper = {name for name, e in EXPERIMENTS.items() if e.label is None}
+    paper = {name for name, e in EXPERIMENTS.items() if e.label is None and not name.startswith("suite-")}
     assert paper == {
         "corridor-3", "corridor-4", "corridor-color-3", "duckietown-2", "riverraid-2", "riverraid-3",
         "corridor-arrows", "corridor-instruction", "duckietown-arrows", "ablation-corridor-4", "ablation-duckietown",
         "corridor-rays-3", "corridor-rays-4", "corridor-color-rays-3", "corridor-arrows-rays",
         "corridor-instruction-rays",
     }  # fmt: skip
-    for e in EXPERIMENTS.values():
+    for name in paper:
+        e = EXPERIMENTS[name]
         assert len(e.arms) >= 2 and e.seeds == 5 and e.steps > 0
+
+
+def test_the_survival_suite_runs_the_defaults_of_an_env_without_a_preset():
+    """issue 40: each suite task's arms are SAC, SSOC and SSOC with the plateau rule, none with a preset (the
+    defaults every field has), 3 seeds, with a stated budget reason; their folders are what suite_table.py reads."""
+    suite = {name: e for name, e in EXPERIMENTS.items() if name.startswith("suite-")}
+    assert set(suite) == {"suite-cartpole", "suite-hopper", "suite-walker2d", "suite-riverraid-ram"}
+    for e in suite.values():
+        assert [a.label for a in e.arms] == ["sac", "ssoc", "ssoc-plateau"] and e.seeds == 3 and e.budget_reason
+        assert all(a.preset is None for a in e.arms)
+        envs = {a.overrides["env"] for a in e.arms}
+        assert len(envs) == 1 and [a.overrides.get("stop_rule") for a in e.arms] == [None, None, "plateau"]
 
 
 def test_campaign_figures_are_named_by_the_papers_labels():

@@ -234,6 +234,34 @@ CAMPAIGN: list[Experiment] = [
     ),
 ]
 
+# The survival suite (issue 40): tasks no preset was tuned on, each arm with the defaults of an environment
+# without a preset (``ssoc train --env ID --algo A``), evaluated every 5000 steps; SSOC with the paper's stop rule and
+# with the plateau rule. ``benchmarks/suite_table.py`` makes the table; the bar is SSOC >= 0.9x SAC's final length.
+_SUITE_CLAIM = "SSOC with the defaults of an environment without a preset lasts >= 0.9x as long as SAC"
+
+
+def _suite(name: str, env_id: str, algo: str, steps: int, reason: str) -> Experiment:
+    common = {"env": env_id, "eval_every": 5000}
+    arms = (Arm("sac", algo, None, common), Arm("ssoc", "ssoc", None, common),
+            Arm("ssoc-plateau", "ssoc", None, {**common, "stop_rule": "plateau"}))  # fmt: skip
+    return Experiment(f"suite-{name}", f"(suite) {env_id}", _SUITE_CLAIM, arms, steps, seeds=3, metric="eval_length",
+                      observation="the task's own vector", budget_reason=reason)  # fmt: skip
+
+
+SUITE: list[Experiment] = [
+    _suite("cartpole", "ssoc/SurvivalCartPole-v0", "sac-discrete", 15_000,
+           "SAC seed 0 (calibration, 50k, the defaults): 157, 374, 344 at 5k-15k, 482 at 20k and 470-495 after (the "
+           "limit is 500): below the ceiling to 15k"),
+    _suite("hopper", "ssoc/SurvivalHopper-v0", "sac", 30_000,
+           "SAC seed 0 (calibration, 50k, the defaults): 236, 147, 362, 443, 177 at 5k-26k, then 1000 (the limit) at "
+           "32k, 37k, 48k and 50k with 37 at 42k: below the ceiling to 30k"),
+    _suite("walker2d", "ssoc/SurvivalWalker2d-v0", "sac", 40_000,
+           "SAC seed 0 (calibration, 50k, the defaults): 76, 45, 157, 75, 367, 287, 368, 391, 68, 232 at 5k-50k (the "
+           "limit is 1000): below the ceiling throughout, rising to 40k"),
+    _suite("riverraid-ram", "ssoc/RiverRaidRAM-v0", "sac-discrete", 100_000,
+           "as atari_soc: discrete SAC on RAM showed no trend in 30k; 100k is far below the 27k-step limit"),
+]  # fmt: skip
+
 EXPERIMENTS: dict[str, Experiment] = {
     e.name: e
     for e in [
@@ -319,6 +347,7 @@ EXPERIMENTS: dict[str, Experiment] = {
         ),
     ]
     + CAMPAIGN
+    + SUITE
 }  # fmt: skip
 
 
