@@ -115,11 +115,11 @@ def main() -> None:
     conv_flops: dict[str, int] = {}
     for scale in (1, 8):
         frames = torch.randint(0, 256, (cfg.batch_size * k * scale, h, w, c), dtype=torch.uint8)
-        f, _ = flops_of(lambda frames=frames: conv_pass(frames, cnn))
+        f, _ = flops_of(lambda frames=frames: conv_pass(frames, cnn))  # the same operations in either layout
+        conv_flops[f"x{scale}"] = f
         pair = [lambda frames=frames: conv_pass(frames, cnn), lambda frames=frames: conv_pass(frames, cnn_cl)]
         secs = alternated(pair, max(args.updates // scale, 2), args.repeats)
         for layout, sec in zip(("contiguous", "channels_last"), secs, strict=True):
-            conv_flops[f"{layout} x{scale}"] = f
             rates[f"{layout} x{scale}"] = f / sec / 1e9
     sustained = max(rates.values())
     floor = total / (sustained * 1e9)

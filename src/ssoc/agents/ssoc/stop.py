@@ -19,8 +19,6 @@ import torch
 from ssoc.agents.ssoc.option import Option
 from ssoc.best import metric_field
 
-STOP_RULES = ("alpha_min", "plateau")
-
 
 def score_of(res: dict[str, Any], metric: str) -> tuple[float, float]:
     """An evaluation's score: by ``best_metric`` (return, length or success_rate; the return where the env reports
